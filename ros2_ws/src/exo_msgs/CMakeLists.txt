@@ -21,6 +21,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ArmCommand.msg"
   "msg/HumanForce.msg"
   "msg/FaultStatus.msg"
+  "msg/KneeAnkleSensors.msg"
+  "msg/HipSensors.msg"
   "srv/SetCondition.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )

@@ -26,6 +26,8 @@ setup(
             'ankle_plant = exo_plant_sim.nodes.ankle_plant:main',
             'canopen_drive = exo_plant_sim.nodes.canopen_drive:main',
             'arm_plant = exo_plant_sim.nodes.arm_plant:main',
+            'knee_ankle_leg = exo_plant_sim.nodes.leg_plant:main_knee_ankle',
+            'hip_leg = exo_plant_sim.nodes.leg_plant:main_hip',
         ],
     },
 )

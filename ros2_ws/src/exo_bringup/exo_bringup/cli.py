@@ -57,6 +57,11 @@ def _energy_shaping(argv: list[str]) -> int:
     return cli.main(['energy-shaping', *argv])
 
 
+def _leg(argv: list[str]) -> int:
+    from exo_bringup import leg_cli
+    return leg_cli.main(argv)
+
+
 def _plant(argv: list[str]) -> int:
     from exo_plant_sim import cli
     return cli.main(argv)
@@ -85,6 +90,7 @@ SUBCOMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
     'arm': (_arm, 'rehabilitation arm scenarios (thesis ch. 3) and region radii'),
     'design': (_design, 'admittance shaping design tool (seed 003)'),
     'energy-shaping': (_energy_shaping, 'energy shaping torques along kinematics (seed 001)'),
+    'leg': (_leg, 'knee-ankle (energy shaping) or hip (admittance) leg, offline or graph'),
     'hilo': (_hilo, 'human-in-the-loop optimization on the simulated subject'),
 }
 

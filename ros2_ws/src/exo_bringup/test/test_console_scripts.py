@@ -23,6 +23,12 @@ NODES = [
     ('exo_high_level', 'torque_profile', '/exo/sensors', ['-p', 'time.peak_torque_nm:=30.0']),
     ('exo_low_level', 'torque_loop', '/exo/torque_setpoint', ['-p', 'pd.kp_rad_per_nm:=0.05']),
     ('exo_metabolic', 'metabolic_estimator', '/metabolic/breath', []),
+    ('exo_plant_sim', 'knee_ankle_leg', '/exo/torque_setpoint', ['-p', 'seed:=2']),
+    ('exo_plant_sim', 'hip_leg', '/exo/torque_setpoint',
+     ['-p', 'mode:=realtime', '-p', 'human_frequency_hz:=1.2']),
+    ('exo_high_level', 'torque_profile', '/exo/hip_sensors', ['-p', 'generator:=admittance']),
+    ('exo_high_level', 'torque_profile', '/exo/knee_ankle_sensors',
+     ['-p', 'generator:=energy_shaping', '-p', 'energy_shaping.strategy:=vsd']),
 ]
 
 

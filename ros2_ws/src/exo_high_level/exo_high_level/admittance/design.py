@@ -339,8 +339,10 @@ class AdmittanceDesigner:
     def grid(self) -> tuple[np.ndarray, np.ndarray, list[DesignResult]]:
         """All designs of the log grid (Fig. 6's cloud)."""
         st = self.settings
-        a_vals = np.logspace(*np.log10(st.a_range_rad_s), st.grid_points)
-        b_vals = np.logspace(*np.log10(st.b_range_rad_s), st.grid_points)
+        a_lo, a_hi = (math.log10(x) for x in st.a_range_rad_s)
+        b_lo, b_hi = (math.log10(x) for x in st.b_range_rad_s)
+        a_vals = np.logspace(a_lo, a_hi, st.grid_points)
+        b_vals = np.logspace(b_lo, b_hi, st.grid_points)
         results = [self.evaluate(float(a), float(b)) for a in a_vals for b in b_vals if a < b]
         return a_vals, b_vals, results
 

@@ -126,7 +126,7 @@ def integral_admittance_polys(p: LegParams) -> tuple[np.ndarray, np.ndarray]:
         return np.array([1.0 if i == j else 0.0, d[i, j], k_hat[i, j]])
 
     num = m_hat[0, 0] * a(1, 1) - m_hat[1, 0] * a(0, 1)
-    den = np.polysub(np.polymul(a(0, 0), a(1, 1)), np.polymul(a(0, 1), a(1, 0)))
+    den: np.ndarray = np.polysub(np.polymul(a(0, 0), a(1, 1)), np.polymul(a(0, 1), a(1, 0)))
     return np.trim_zeros(num, 'f'), den
 
 

@@ -14,6 +14,11 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from exo_high_level.admittance.generator import (
+    ADMITTANCE_RANGES,
+    AdmittanceFlatParams,
+)
+from exo_high_level.admittance.generator import make_from_flat as _make_admittance
 from exo_high_level.core.angle_profile import (
     AngleProfile,
     NodeCurveParams,
@@ -27,9 +32,28 @@ from exo_high_level.core.spline_profile import SplineProfile, SplineProfileParam
 from exo_high_level.core.time_profile import TimeProfile, TimeProfileParams
 from exo_high_level.core.types import TorqueGenerator
 from exo_high_level.core.zero import ZeroParams, ZeroProfile
+from exo_high_level.energy_shaping.generator import (
+    ENERGY_SHAPING_RANGES,
+    EnergyShapingFlatParams,
+)
+from exo_high_level.energy_shaping.generator import make_from_flat as _make_energy_shaping
 
+#: the ankle generators: fed by exo_msgs/AnkleSensors, output the plantarflexion torque (>= 0)
 GENERATOR_IDS: tuple[str, ...] = (
     'time', 'angle', 'nmm', 'emg', 'linear', 'piecewise', 'spline', 'zero')
+
+#: generators of the other joint configurations, with the sensor message that feeds them:
+#: 'knee_ankle' (exo_msgs/KneeAnkleSensors, seed 001) and 'hip' (exo_msgs/HipSensors, seed 003)
+JOINT_GENERATOR_INPUTS: dict[str, str] = {'energy_shaping': 'knee_ankle', 'admittance': 'hip'}
+JOINT_GENERATOR_IDS: tuple[str, ...] = tuple(JOINT_GENERATOR_INPUTS)
+ALL_GENERATOR_IDS: tuple[str, ...] = GENERATOR_IDS + JOINT_GENERATOR_IDS
+INPUT_KINDS: tuple[str, ...] = ('ankle', 'knee_ankle', 'hip')
+
+
+def input_kind(generator_id: str) -> str:
+    """'ankle', 'knee_ankle' or 'hip': the sensor stream a generator runs on."""
+    return JOINT_GENERATOR_INPUTS.get(_check(generator_id), 'ankle')
+
 
 #: generators whose desired torque is a function of the ankle angle (CLI --angle, figures)
 ANGLE_BASED_IDS: tuple[str, ...] = ('angle', 'linear', 'piecewise')
@@ -111,12 +135,15 @@ _TABLE: dict[str, tuple[type, Callable[[Any, float], TorqueGenerator], dict[str,
         'saturation_v': (0.001, 100.0, 'amplifier rail: |emg| at or above it is flagged, V'),
     }),
     'zero': (ZeroParams, lambda p, dt: ZeroProfile(p), {}),
+    'energy_shaping': (EnergyShapingFlatParams, _make_energy_shaping,
+                       dict(ENERGY_SHAPING_RANGES)),
+    'admittance': (AdmittanceFlatParams, _make_admittance, dict(ADMITTANCE_RANGES)),
 }
 
 
 def _check(generator_id: str) -> str:
     if generator_id not in _TABLE:
-        raise ValueError(f'unknown generator {generator_id!r}; one of {GENERATOR_IDS}')
+        raise ValueError(f'unknown generator {generator_id!r}; one of {ALL_GENERATOR_IDS}')
     return generator_id
 
 

@@ -2,10 +2,16 @@
 """torque_profile: high-level desired-torque generator node.
 
 Topics:
-    subscribes ``/exo/sensors`` (exo_msgs/AnkleSensors);
+    subscribes the sensor stream of the configured generator: ``/exo/sensors``
+    (exo_msgs/AnkleSensors) for the ankle generators, ``/exo/knee_ankle_sensors``
+    (exo_msgs/KneeAnkleSensors) for ``energy_shaping``, ``/exo/hip_sensors``
+    (exo_msgs/HipSensors) for ``admittance``;
     publishes ``/exo/torque_setpoint`` (exo_msgs/TorqueSetpoint) for every sensor sample,
     ``/exo/gait_phase`` (exo_msgs/GaitPhase) at heel strikes and gait anomalies,
     ``/exo/high_level/faults`` (exo_msgs/FaultStatus).
+
+The joint configuration (ankle, knee-ankle or hip) is fixed when the node starts: a run-time
+``generator`` change to a generator of another configuration is refused with the reason.
 
 Parameters:
     ``generator`` (time, ...), ``max_torque_nm`` (safety cap on the desired torque), and each
@@ -33,10 +39,16 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from exo_high_level.core.gait_phase import EVENT_NONE, GaitPhase, GaitPhaseParams
-from exo_high_level.core.profile import TorqueProfile
-from exo_high_level.core.registry import GENERATOR_IDS, make_generator, param_specs
+from exo_high_level.core.joint_profile import JointSetpointOut, JointTorqueProfile
+from exo_high_level.core.profile import SetpointOut, TorqueProfile
+from exo_high_level.core.registry import (
+    ALL_GENERATOR_IDS,
+    input_kind,
+    make_generator,
+    param_specs,
+)
 from exo_high_level.core.types import TorqueGenerator
-from exo_msgs.msg import AnkleSensors, FaultStatus, TorqueSetpoint
+from exo_msgs.msg import AnkleSensors, FaultStatus, HipSensors, KneeAnkleSensors, TorqueSetpoint
 from exo_msgs.msg import GaitPhase as GaitPhaseMsg
 
 CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -48,14 +60,14 @@ class TorqueProfileNode(Node):
     def __init__(self, **kwargs: object) -> None:
         super().__init__('torque_profile', **kwargs)
         self.declare_parameter('generator', 'time', ParameterDescriptor(
-            description=f'desired-torque generator: one of {", ".join(GENERATOR_IDS)}'))
+            description=f'desired-torque generator: one of {", ".join(ALL_GENERATOR_IDS)}'))
         self.declare_parameter('rate_hz', 500.0, ParameterDescriptor(
             description='sensor sample rate; dt = (tick difference) / rate_hz', read_only=True,
             floating_point_range=[FloatingPointRange(from_value=10.0, to_value=5000.0)]))
         self.declare_parameter('max_torque_nm', 60.0, ParameterDescriptor(
             description='safety cap on the desired torque, N m',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=150.0)]))
-        for gid in GENERATOR_IDS:
+        for gid in ALL_GENERATOR_IDS:
             for name, default, lo, hi, text in param_specs(gid):
                 descriptor = ParameterDescriptor(description=text)
                 if lo is not None and hi is not None and not isinstance(default, bool):
@@ -72,20 +84,31 @@ class TorqueProfileNode(Node):
                 description=f'gait phase detector: {name}', read_only=True))
 
         gid = self.get_parameter('generator').value
-        if gid not in GENERATOR_IDS:
-            raise ValueError(f'generator must be one of {GENERATOR_IDS}, got {gid!r}')
+        if gid not in ALL_GENERATOR_IDS:
+            raise ValueError(f'generator must be one of {ALL_GENERATOR_IDS}, got {gid!r}')
         self.rate_hz = self.get_parameter('rate_hz').value
         gait = GaitPhase(GaitPhaseParams(**{
             name: self.get_parameter(f'gait.{name}').value for name in gait_defaults}))
-        self.core = TorqueProfile(gait, self._build(gid, {}),
-                                  self.get_parameter('max_torque_nm').value)
+        self.kind = input_kind(gid)
+        max_torque = self.get_parameter('max_torque_nm').value
+        self.core: TorqueProfile | JointTorqueProfile
+        if self.kind == 'ankle':
+            self.core = TorqueProfile(gait, self._build(gid, {}), max_torque)
+        else:
+            self.core = JointTorqueProfile(gait, self._build(gid, {}), max_torque)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._setpoint_pub = self.create_publisher(TorqueSetpoint, '/exo/torque_setpoint',
                                                    CONTROL_QOS)
         self._phase_pub = self.create_publisher(GaitPhaseMsg, '/exo/gait_phase', CONTROL_QOS)
         self._fault_pub = self.create_publisher(FaultStatus, '/exo/high_level/faults', 10)
-        self.create_subscription(AnkleSensors, '/exo/sensors', self._on_sensors, CONTROL_QOS)
+        if self.kind == 'ankle':
+            self.create_subscription(AnkleSensors, '/exo/sensors', self._on_sensors, CONTROL_QOS)
+        elif self.kind == 'knee_ankle':
+            self.create_subscription(KneeAnkleSensors, '/exo/knee_ankle_sensors',
+                                     self._on_knee_ankle, CONTROL_QOS)
+        else:
+            self.create_subscription(HipSensors, '/exo/hip_sensors', self._on_hip, CONTROL_QOS)
         self._last_tick: int | None = None
         self.samples = 0
 
@@ -102,9 +125,15 @@ class TorqueProfileNode(Node):
             if p.type_ == ParameterType.PARAMETER_NOT_SET:
                 return SetParametersResult(successful=False, reason=f'{p.name} cannot be unset')
         gid = changes.get('generator', self.get_parameter('generator').value)
-        if gid not in GENERATOR_IDS:
+        if gid not in ALL_GENERATOR_IDS:
             return SetParametersResult(
-                successful=False, reason=f'generator must be one of {GENERATOR_IDS}, got {gid!r}')
+                successful=False,
+                reason=f'generator must be one of {ALL_GENERATOR_IDS}, got {gid!r}')
+        if input_kind(gid) != self.kind:
+            return SetParametersResult(
+                successful=False,
+                reason=f'generator {gid!r} runs on {input_kind(gid)} sensors but this node was '
+                       f'started for {self.kind} sensors; restart it with -p generator:={gid}')
         touches_generator = 'generator' in changes or any(
             key.startswith(f'{gid}.') for key in changes)
         if touches_generator:
@@ -117,17 +146,47 @@ class TorqueProfileNode(Node):
             self.core.max_torque_nm = float(changes['max_torque_nm'])
         return SetParametersResult(successful=True)
 
+    def _dt(self, tick: int) -> float:
+        ticks = 1 if self._last_tick is None else max(1, tick - self._last_tick)
+        self._last_tick = tick
+        return ticks / self.rate_hz
+
     def _on_sensors(self, msg: AnkleSensors) -> None:
-        ticks = 1 if self._last_tick is None else max(1, msg.tick - self._last_tick)
-        self._last_tick = msg.tick
-        out = self.core.step(ticks / self.rate_hz, msg.heel_contact, msg.ankle_angle_rad,
-                             msg.ankle_velocity_rad_s, msg.torque_nm, msg.emg_v)
+        core = self.core
+        assert isinstance(core, TorqueProfile)
+        out = core.step(self._dt(msg.tick), msg.heel_contact, msg.ankle_angle_rad,
+                        msg.ankle_velocity_rad_s, msg.torque_nm, msg.emg_v)
+        self._publish(msg, out)
+
+    def _on_knee_ankle(self, msg: KneeAnkleSensors) -> None:
+        core = self.core
+        assert isinstance(core, JointTorqueProfile)
+        out = core.step_knee_ankle(self._dt(msg.tick), msg.heel_contact, msg.ankle_angle_rad,
+                                   msg.ankle_velocity_rad_s, msg.knee_angle_rad,
+                                   msg.knee_velocity_rad_s, msg.heel_angle_rad,
+                                   msg.ankle_torque_nm)
+        self._publish(msg, out)
+
+    def _on_hip(self, msg: HipSensors) -> None:
+        core = self.core
+        assert isinstance(core, JointTorqueProfile)
+        out = core.step_hip(self._dt(msg.tick), msg.hip_angle_rad, msg.hip_velocity_rad_s)
+        self._publish(msg, out)
+
+    def _publish(self, msg: AnkleSensors | KneeAnkleSensors | HipSensors,
+                 out: SetpointOut | JointSetpointOut) -> None:
         self.samples += 1
         g = out.gait
         sp = TorqueSetpoint()
         sp.header = msg.header
         sp.tick = msg.tick
         sp.desired_torque_nm = out.desired_torque_nm
+        if isinstance(out, JointSetpointOut):
+            sp.desired_ankle_torque_signed_nm = out.ankle_signed_nm
+            sp.desired_knee_torque_nm = out.knee_nm
+            sp.desired_hip_torque_nm = out.hip_nm
+        else:
+            sp.desired_ankle_torque_signed_nm = out.desired_torque_nm
         sp.stance = g.stance
         sp.stride_index = g.stride_index
         sp.sample_index = g.sample_index

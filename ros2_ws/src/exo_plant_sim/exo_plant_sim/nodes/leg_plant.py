@@ -1,0 +1,286 @@
+# SPDX-License-Identifier: Apache-2.0
+"""knee_ankle_leg and hip_leg: the simulated legs of seeds 001 and 003 as ROS 2 nodes.
+
+``ros2 run exo_plant_sim knee_ankle_leg``: the flat-foot stance-leg rig
+(:class:`~exo_plant_sim.leg.rigs.KneeAnkleStanceRig`); publishes ``/exo/knee_ankle_sensors``
+(exo_msgs/KneeAnkleSensors) once per tick and applies ``desired_ankle_torque_signed_nm`` and
+``desired_knee_torque_nm`` of ``/exo/torque_setpoint`` as ideal joint torques.
+
+``ros2 run exo_plant_sim hip_leg``: the 2-link swing-leg rig
+(:class:`~exo_plant_sim.leg.rigs.HipSwingRig`); publishes ``/exo/hip_sensors``
+(exo_msgs/HipSensors) and applies ``desired_hip_torque_nm``.
+
+Both publish ``/exo/leg/faults`` (exo_msgs/FaultStatus) and, in lockstep mode, ``/clock``.
+Modes as the ankle plant (DESIGN.md): ``lockstep`` publishes tick k and steps only when the
+setpoint of tick k arrives (zero exoskeleton torque after ``lockstep_timeout_s`` of wall time,
+FAULT_LOCKSTEP_TIMEOUT); ``realtime`` steps on a wall timer with the latest setpoint and applies
+zero torque once it is older than ``command_timeout_ticks`` (FAULT_STALE_SETPOINT). Non-finite
+setpoints are rejected (zero torque, FAULT_NONFINITE_INPUT, counted); setpoints beyond the
+actuator limit are saturated (FAULT_OUT_OF_RANGE_COMMAND). Every rig field is a read-only
+parameter (``-p ankle_stiffness_nm_per_rad:=900.0``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from exo_msgs.msg import FaultStatus, HipSensors, KneeAnkleSensors, TorqueSetpoint
+from exo_plant_sim.leg.rigs import (
+    HipRigParams,
+    HipSwingRig,
+    KneeAnkleRigParams,
+    KneeAnkleStanceRig,
+)
+from exo_plant_sim.nodes.ankle_plant import stamp_of
+from exo_plant_sim.nodes.runtime import FaultLatch, run_node
+
+CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class _LegPlantNode(FaultLatch, Node):
+    """Lockstep / real-time stepping shared by the two legs; subclasses own the rig."""
+
+    params_cls: type = KneeAnkleRigParams
+    sensor_topic = ''
+
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
+            description='lockstep or realtime', read_only=True))
+        self.declare_parameter('rate_hz', 500.0, ParameterDescriptor(
+            description='control loop rate', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=10.0, to_value=5000.0)]))
+        self.declare_parameter('seed', 0, ParameterDescriptor(
+            description='seed of the rig random generator (human variability, noise)',
+            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1,
+                                                        step=1)]))
+        self.declare_parameter('command_timeout_ticks', 3, ParameterDescriptor(
+            description='realtime watchdog: ticks without a fresh setpoint before zero torque',
+            integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
+        self.declare_parameter('lockstep_timeout_s', 1.0, ParameterDescriptor(
+            description='lockstep: wall time to wait for a setpoint',
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
+        self.declare_parameter('autostart', True, ParameterDescriptor(
+            description='lockstep: send tick 0 once min_sensor_subscribers are matched',
+            read_only=True))
+        self.declare_parameter('min_sensor_subscribers', 1, ParameterDescriptor(
+            description='lockstep autostart: subscribers of the sensor topic to wait for',
+            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
+        defaults = self.params_cls()
+        for f in dataclasses.fields(self.params_cls):
+            self.declare_parameter(f.name, getattr(defaults, f.name), ParameterDescriptor(
+                description=f'rig: {f.name} (see exo_plant_sim/leg/rigs.py)', read_only=True))
+        gp = self.get_parameter
+        self.mode = gp('mode').value
+        if self.mode not in ('lockstep', 'realtime'):
+            raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+        self.dt_s = 1.0 / gp('rate_hz').value
+        self.seed = int(gp('seed').value)
+        self.rig_params = self.params_cls(**{
+            f.name: gp(f.name).value for f in dataclasses.fields(self.params_cls)})
+        self.rig = self._make_rig(np.random.default_rng(self.seed))
+
+        self._sensor_pub = self.create_publisher(self._sensor_type(), self.sensor_topic,
+                                                 CONTROL_QOS)
+        self._fault_pub = self.create_publisher(FaultStatus, '/exo/leg/faults', 10)
+        self._clock_pub = (self.create_publisher(Clock, '/clock', CONTROL_QOS)
+                           if self.mode == 'lockstep' else None)
+        self.create_subscription(TorqueSetpoint, '/exo/torque_setpoint', self._on_setpoint,
+                                 CONTROL_QOS)
+        self.sample = self.rig.start()
+        self.stopped = False
+        self.started = False
+        self.latest: TorqueSetpoint | None = None
+        self.latest_tick = -1
+        self.stale_count = 0
+        self.lockstep_timeouts = 0
+        self.ignored_setpoints = 0
+        self.latched_flags = 0
+        self._wait_since = time.monotonic()
+        if self.mode == 'lockstep':
+            self._kick_timer = (self.create_timer(0.02, self._try_autostart)
+                                if gp('autostart').value else None)
+            self.create_timer(0.05, self._check_lockstep_timeout)
+        else:
+            self.started = True
+            self._publish_sample()
+            self.create_timer(self.dt_s, self._on_realtime_tick)
+        self.create_timer(1.0, self._publish_faults)
+
+    # -- subclass hooks --------------------------------------------------------------------------
+    def _make_rig(self, rng: np.random.Generator) -> Any:
+        raise NotImplementedError
+
+    def _sensor_type(self) -> type:
+        raise NotImplementedError
+
+    def _step(self, setpoint: TorqueSetpoint | None) -> Any:
+        """Advance the rig one tick with the torques of ``setpoint`` (None: zero torque)."""
+        raise NotImplementedError
+
+    def _fill(self, msg: Any) -> None:
+        raise NotImplementedError
+
+    # -- lockstep --------------------------------------------------------------------------------
+    def kick(self) -> None:
+        """Publish tick 0 (lockstep start)."""
+        if not self.started:
+            self.started = True
+            self._wait_since = time.monotonic()
+            self._publish_sample()
+
+    def _try_autostart(self) -> None:
+        if self.started:
+            if self._kick_timer is not None:
+                self._kick_timer.cancel()
+            return
+        if self._sensor_pub.get_subscription_count() >= \
+                self.get_parameter('min_sensor_subscribers').value:
+            self.kick()
+
+    def _check_lockstep_timeout(self) -> None:
+        if not self.started or self.stopped:
+            return
+        limit = self.get_parameter('lockstep_timeout_s').value
+        if time.monotonic() - self._wait_since > limit:
+            self.lockstep_timeouts += 1
+            self._raise(FaultStatus.FAULT_LOCKSTEP_TIMEOUT,
+                        f'no setpoint for tick {self.sample.tick} within {limit} s')
+            self._advance(None)
+
+    def _on_setpoint(self, msg: TorqueSetpoint) -> None:
+        if self.stopped:
+            return
+        if self.mode == 'lockstep':
+            if msg.tick != self.sample.tick:
+                self.ignored_setpoints += 1
+                return
+            self._advance(msg)
+        else:
+            self.latest, self.latest_tick = msg, msg.tick
+
+    def _advance(self, setpoint: TorqueSetpoint | None) -> None:
+        self.sample = self._step(setpoint)
+        if self.sample.fault_flags:
+            self._raise(self.sample.fault_flags, f'setpoint of tick {self.sample.tick - 1} '
+                        'rejected or saturated')
+        self._wait_since = time.monotonic()
+        self._publish_sample()
+
+    # -- realtime --------------------------------------------------------------------------------
+    def _on_realtime_tick(self) -> None:
+        if self.stopped:
+            return
+        setpoint = self.latest
+        if self.sample.tick - self.latest_tick > self.get_parameter('command_timeout_ticks').value:
+            if self.latest_tick >= 0:
+                self.stale_count += 1
+                self._raise(FaultStatus.FAULT_STALE_SETPOINT, 'setpoint stale: zero torque')
+            setpoint = None
+        self._advance(setpoint)
+
+    # -- output ----------------------------------------------------------------------------------
+    def _publish_sample(self) -> None:
+        s = self.sample
+        stamp = stamp_of(s.time_s) if self.mode == 'lockstep' else self.get_clock().now().to_msg()
+        if self._clock_pub is not None:
+            self._clock_pub.publish(Clock(clock=stamp))
+        msg = self._sensor_type()()
+        msg.header.stamp = stamp
+        msg.tick = s.tick
+        msg.fault_flags = s.fault_flags
+        self._fill(msg)
+        self._sensor_pub.publish(msg)
+
+    def _publish_faults(self, active: int = 0, text: str = '') -> None:
+        msg = FaultStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.node_name = self.get_name()
+        msg.fault_flags = active
+        msg.latched_flags = self.latched_flags
+        msg.out_of_range_count = self.rig.rejected
+        msg.stale_count = self.stale_count + self.lockstep_timeouts
+        msg.message = text
+        self._fault_pub.publish(msg)
+
+    def shutdown(self) -> None:
+        """Stop stepping (the rig holds zero exoskeleton torque from here on)."""
+        self.stopped = True
+
+
+class KneeAnkleLegNode(_LegPlantNode):
+    """See the module docstring."""
+
+    params_cls = KneeAnkleRigParams
+    sensor_topic = '/exo/knee_ankle_sensors'
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('knee_ankle_leg', **kwargs)
+
+    def _make_rig(self, rng: np.random.Generator) -> KneeAnkleStanceRig:
+        return KneeAnkleStanceRig(self.rig_params, rng)
+
+    def _sensor_type(self) -> type:
+        return KneeAnkleSensors
+
+    def _step(self, setpoint: TorqueSetpoint | None) -> Any:
+        if setpoint is None:
+            return self.rig.update(self.dt_s, 0.0, 0.0)
+        return self.rig.update(self.dt_s, setpoint.desired_ankle_torque_signed_nm,
+                               setpoint.desired_knee_torque_nm)
+
+    def _fill(self, msg: KneeAnkleSensors) -> None:
+        s = self.sample
+        msg.header.frame_id = 'knee_ankle'
+        msg.ankle_angle_rad = s.ankle_angle_rad
+        msg.ankle_velocity_rad_s = s.ankle_velocity_rad_s
+        msg.knee_angle_rad = s.knee_angle_rad
+        msg.knee_velocity_rad_s = s.knee_velocity_rad_s
+        msg.heel_angle_rad = s.heel_angle_rad
+        msg.heel_velocity_rad_s = s.heel_velocity_rad_s
+        msg.ankle_torque_nm = s.ankle_torque_nm
+        msg.knee_torque_nm = s.knee_torque_nm
+        msg.heel_contact = s.heel_contact
+
+
+class HipLegNode(_LegPlantNode):
+    """See the module docstring."""
+
+    params_cls = HipRigParams
+    sensor_topic = '/exo/hip_sensors'
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('hip_leg', **kwargs)
+
+    def _make_rig(self, rng: np.random.Generator) -> HipSwingRig:
+        return HipSwingRig(self.rig_params, rng)
+
+    def _sensor_type(self) -> type:
+        return HipSensors
+
+    def _step(self, setpoint: TorqueSetpoint | None) -> Any:
+        return self.rig.update(self.dt_s, 0.0 if setpoint is None
+                               else setpoint.desired_hip_torque_nm)
+
+    def _fill(self, msg: HipSensors) -> None:
+        s = self.sample
+        msg.header.frame_id = 'hip'
+        msg.hip_angle_rad = s.hip_angle_rad
+        msg.hip_velocity_rad_s = s.hip_velocity_rad_s
+        msg.hip_torque_nm = s.hip_torque_nm
+
+
+def main_knee_ankle(args: list[str] | None = None) -> None:
+    run_node(KneeAnkleLegNode, args)
+
+
+def main_hip(args: list[str] | None = None) -> None:
+    run_node(HipLegNode, args)
