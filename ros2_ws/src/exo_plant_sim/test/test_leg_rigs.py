@@ -38,6 +38,7 @@ def test_reference_derivatives_match_finite_differences() -> None:
         qm, dqm, _ = rig.reference(phase - h / t_st)
         np.testing.assert_allclose(dq, (qp - qm) / (2 * h), rtol=1e-6, atol=1e-8)
         np.testing.assert_allclose(ddq, (dqp - dqm) / (2 * h), rtol=1e-5, atol=1e-6)
+    assert np.all(np.abs(rig.leg.dq - rig.reference(0.0)[1]) < 1e-12)  # arrives moving
 
 
 def test_unassisted_leg_follows_the_human_reference_through_stance_and_swing() -> None:

@@ -13,8 +13,9 @@ torque for that tick, counted in ``rejected``), never integrated.
 strike from the stride's start posture; during ``stance_fraction`` of the stride the leg moves
 under the exoskeleton torques and the human joint impedance of seed 001 section III-B around a
 moving reference, ``tau_hum = ID(q_bar, q_bar', q_bar'') - K_p (q - q_bar(t)) - K_d (q' -
-q_bar'(t))``; ``q_bar(t)`` is a raised-cosine move from the start to the end posture of the
-stance (the shank rolls over the flat foot, the knee extends) and ID the leg's inverse dynamics
+q_bar'(t))``; ``q_bar(t)`` moves at constant rate from the start to the end posture of the
+stance (the shank rolls over the flat foot like an inverted pendulum, the knee extends; the leg
+arrives at heel strike already moving at that rate) and ID is the leg's inverse dynamics
 (gravity, inertia, Coriolis) along it. The feed-forward is an assumption: the seed gives the
 impedance form (with a constant q_bar per phase, not its values); with impedance alone the 51 kg
 upper body tips the leg over for any human stiffness below the gravity stiffness (about
@@ -141,22 +142,20 @@ class KneeAnkleStanceRig:
         self.stride_start_s = t0
         self.period_s = max(0.3, p.stride_period_s + p.stride_period_sd_s * self.rng.normal())
         self.scale = max(0.0, 1.0 + p.amplitude_sd * self.rng.normal())
-        self.leg.reset(np.array([p.ankle_start_rad, p.knee_start_rad]))
+        _, rate, _ = self.reference(0.0)
+        self.leg.reset(np.array([p.ankle_start_rad, p.knee_start_rad]), rate)
         self.human = np.zeros(2)
         self.applied = np.zeros(2)
 
     def reference(self, phase: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """q_bar and its first two time derivatives at a stance phase in [0, 1] (raised cosine
+        """q_bar and its first two time derivatives at a stance phase in [0, 1] (constant rate
         from the start to the end posture over this stride's stance time)."""
         p = self.params
         x = min(1.0, max(0.0, phase))
         t_st = p.stance_fraction * self.period_s
         start = np.array([p.ankle_start_rad, p.knee_start_rad])
         span = self.scale * (np.array([p.ankle_end_rad, p.knee_end_rad]) - start)
-        s = 0.5 * (1.0 - math.cos(math.pi * x))
-        ds = 0.5 * math.pi * math.sin(math.pi * x) / t_st
-        dds = 0.5 * math.pi ** 2 * math.cos(math.pi * x) / t_st ** 2
-        return start + span * s, span * ds, span * dds
+        return start + span * x, span / t_st, np.zeros(2)
 
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Joint torques giving ``ddq`` at (q, dq): M (ddq - accelerations(q, dq, 0))."""
