@@ -6,12 +6,22 @@ Each trial runs the offline closed loop (pure cores) with the trial's K_p and K_
 :func:`exo_low_level.core.tuning.tune_pd`, which raises K_p until the error's energy above 10 Hz
 (the ch. 6.2.6 oscillation level) marks oscillation, reads the gain and period, applies the
 Ziegler-Nichols-style rule and fine-tunes.
+
+Learning controllers (``--low lrn``, ``lrn_pd``, ``pd_dlrn``, ``lrn_velocity``, ``lrn_only``)
+add the learning-gain step of ch. 4.2.5 ("the iterative learning gain in L7 was tuned such that
+steady state was reached at approximately 10 strides"): each trial runs
+``--learning-strides`` strides from an empty learned trajectory on every ``--seeds`` walk, and
+:func:`exo_low_level.core.tuning.tune_learning_gain` picks the smallest K_l whose exponential fit
+of the walk-averaged stride-wise RMS error reaches steady state (3 time constants) within
+``--target-strides``. Controllers that also have K_p and K_d get the PD step first, unless
+``--skip-pd`` keeps the Table 4.4 values.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import pathlib
 import sys
 from typing import Any
@@ -20,13 +30,20 @@ import numpy as np
 
 from exo_bringup.cliutil import ArgumentParser
 from exo_bringup.offline import run_offline
+from exo_bringup.plants import PLANT_MODELS, make_ankle_plant
 from exo_high_level.core.gait_phase import GaitPhase, GaitPhaseParams
 from exo_high_level.core.profile import TorqueProfile
 from exo_high_level.core.registry import GENERATOR_IDS, make_generator
 from exo_low_level.core.registry import CONTROLLER_IDS, make_loop_controller, param_specs
 from exo_low_level.core.torque_loop import TorqueLoop, TorqueLoopParams
-from exo_low_level.core.tuning import TuningError, TuningParams, tune_pd
-from exo_plant_sim.core.simple_plant import SimpleAnklePlant, SimplePlantParams
+from exo_low_level.core.tuning import (
+    LearningTuningParams,
+    TuningError,
+    TuningParams,
+    fit_convergence,
+    tune_learning_gain,
+    tune_pd,
+)
 
 
 def stance_errors(data: dict[str, np.ndarray], skip_strides: int) -> list[np.ndarray]:
@@ -42,18 +59,18 @@ def stance_errors(data: dict[str, np.ndarray], skip_strides: int) -> list[np.nda
 
 
 def run_tuning(low: str, high: str, strides: int, seed: int, rate_hz: float = 500.0,
-               progress: Any = None) -> tuple[Any, list[dict[str, float]]]:
+               progress: Any = None, plant: str = 'simple') -> tuple[Any, list[dict[str, float]]]:
     names = {name for name, *_ in param_specs(low)}
     if not {'kp_rad_per_nm', 'kd_s'} <= names:
         raise ValueError(f'controller {low!r} has no kp_rad_per_nm / kd_s gains to tune')
     dt = 1.0 / rate_hz
 
     def run(kp: float, kd: float) -> list[np.ndarray]:
-        plant = SimpleAnklePlant(SimplePlantParams(), np.random.default_rng(seed))
+        device = make_ankle_plant(plant, seed)
         profile = TorqueProfile(GaitPhase(GaitPhaseParams()), make_generator(high, dt), 60.0)
         loop_params = TorqueLoopParams()
         controller = make_loop_controller(low, dt, loop_params.t_s, kp_rad_per_nm=kp, kd_s=kd)
-        data = run_offline(plant, profile, TorqueLoop(loop_params, controller), rate_hz,
+        data = run_offline(device, profile, TorqueLoop(loop_params, controller), rate_hz,
                            strides).data
         if progress is not None:
             progress()
@@ -61,6 +78,126 @@ def run_tuning(low: str, high: str, strides: int, seed: int, rate_hz: float = 50
 
     result = tune_pd(run, dt, TuningParams())
     return result, [dataclasses.asdict(t) for t in result.trials]
+
+
+#: learning-gain parameter names (rad of pulley per N m; eq. 7.1: rad/s per N m)
+LEARNING_GAIN_NAMES = ('learning_gain_rad_per_nm', 'learning_gain_rad_s_per_nm')
+
+#: Table 4.4 K_p (rad of pulley per N m), the device's tuned value
+TABLE_4_4_KP_RAD_PER_NM = 0.093
+
+#: transmission ratio R = r_a / r_p (Table 4.4), for K_l,opt = R / K_C (eq. 5.24)
+TRANSMISSION_RATIO = 2.90
+
+
+def learning_gain_name(low: str) -> str | None:
+    """The learning-gain parameter of a controller, or None for a non-learning one."""
+    names = {name for name, *_ in param_specs(low)}
+    return next((n for n in LEARNING_GAIN_NAMES if n in names), None)
+
+
+def stride_rmse_from_start(low: str, high: str, gains: dict[str, float], strides: int,
+                           seeds: list[int], plant: str = 'simple',
+                           rate_hz: float = 500.0) -> list[float]:
+    """Stride-wise RMS torque error of strides 0 .. strides-1, averaged over the ``seeds`` walks.
+
+    Every run starts from an empty learned trajectory; stride 0 is the first complete stride
+    after the first heel strike. A run that diverges (non-finite torque) gives ``inf``.
+    """
+    from exo_bringup.experiments import common
+    runs = []
+    for seed in seeds:
+        r = common.run_condition({'plant': plant, 'seed': seed, 'high': high, 'low': low,
+                                  'low_set': dict(gains), 'warmup': 0, 'strides': strides,
+                                  'rate_hz': rate_hz})
+        y = list(r['rmse_nm_per_stride_all'][:strides])
+        runs.append(y + [math.inf] * (strides - len(y)))
+    return [float(v) for v in np.mean(np.asarray(runs, float), axis=0)]
+
+
+def kl_opt_rad_per_nm(plant: str) -> float:
+    """K_l,opt of eq. 5.24, ``R / K_C`` with the plant's ch. 4 passive stiffness."""
+    from exo_bringup.experiments import common
+    from exo_low_level.core.gains import optimal_learning_gain_from_ankle_stiffness
+    return optimal_learning_gain_from_ankle_stiffness(
+        common.passive_stiffness_nm_per_rad(plant, 'ch4'), TRANSMISSION_RATIO)
+
+
+def run_learning_tuning(low: str, high: str, strides: int, seeds: list[int], plant: str,
+                        fixed: dict[str, float], params: LearningTuningParams | None = None,
+                        progress: Any = None) -> dict[str, Any]:
+    """Learning-gain step on the simulated plant; returns the JSON block ``learning``.
+
+    ``fixed`` holds the controller's other gains (e.g. the tuned K_p, K_d). The Table 4.4 K_l
+    (the registry default) is run once more the same way for comparison.
+    """
+    name = learning_gain_name(low)
+    if name is None:
+        raise ValueError(f'controller {low!r} has no learning gain to tune')
+    kl_opt = kl_opt_rad_per_nm(plant)
+    p = params or LearningTuningParams(kl_start_rad_per_nm=kl_opt / 8.0)
+
+    def run(kl: float) -> list[float]:
+        y = stride_rmse_from_start(low, high, {**fixed, name: kl}, strides, seeds, plant)
+        if progress is not None:
+            progress()
+        return y
+
+    result = tune_learning_gain(run, p)
+    default_kl = next(d for n, d, *_ in param_specs(low) if n == name)
+    y_table = run(default_kl)
+    conv_table = fit_convergence(y_table, p.time_constants, p.min_excess_ratio,
+                                 p.divergence_ratio)
+    kl = result.learning_gain_rad_per_nm
+    kp = fixed.get('kp_rad_per_nm')
+    return {
+        'gain_name': name, 'learning_gain_rad_per_nm': kl, 'kl_opt_rad_per_nm': kl_opt,
+        'ratio_to_kl_opt': kl / kl_opt,
+        'ratio_to_table_4_4_kp': kl / TABLE_4_4_KP_RAD_PER_NM,
+        'ratio_to_tuned_kp': kl / kp if kp else None,
+        'convergence_strides': result.convergence.strides_to_steady_state,
+        'convergence': dataclasses.asdict(result.convergence),
+        'target_strides': p.target_strides, 'strides_per_trial': strides, 'seeds': list(seeds),
+        'definition': f'3 time constants of e_n = c + a exp(-n / tau) fitted to the '
+                      f'stride-wise RMS error from stride 0, averaged over {len(seeds)} walk(s)',
+        'fixed_gains': dict(fixed),
+        'table_4_4': {'learning_gain_rad_per_nm': default_kl,
+                      'ratio_to_kl_opt': default_kl / kl_opt,
+                      'convergence_strides': conv_table.strides_to_steady_state,
+                      'convergence': dataclasses.asdict(conv_table),
+                      'mean_rmse_nm': float(np.mean(y_table)),
+                      'rmse_nm_per_stride': y_table},
+        'trials': [{'stage': t.stage, 'learning_gain_rad_per_nm': t.learning_gain_rad_per_nm,
+                    'mean_rmse_nm': t.mean_rmse_nm, 'meets_target': t.meets_target,
+                    **dataclasses.asdict(t.convergence)} for t in result.trials],
+    }
+
+
+def plot_learning(learning: dict[str, Any], path: pathlib.Path) -> None:
+    """Strides to steady state against K_l / K_l,opt for every trial, target and chosen gain."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    kl_opt = learning['kl_opt_rad_per_nm']
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for stage, marker in (('raise', 'o'), ('bisect', 's')):
+        sel = [t for t in learning['trials'] if t['stage'] == stage]
+        if sel:
+            ax.loglog([t['learning_gain_rad_per_nm'] / kl_opt for t in sel],
+                      [min(t['strides_to_steady_state'], 1e3) for t in sel], marker,
+                      ls='none', label=stage)
+    tab = learning['table_4_4']
+    ax.loglog([tab['ratio_to_kl_opt']], [min(tab['convergence_strides'], 1e3)], 'k^',
+              label='Table 4.4 K_I')
+    ax.axhline(learning['target_strides'], color='k', lw=0.8, ls='--', label='target')
+    ax.axvline(learning['ratio_to_kl_opt'], color='tab:green', lw=0.8, label='tuned K_l')
+    ax.set_xlabel('K_l / K_l,opt')
+    ax.set_ylabel('strides to steady state (3 tau)')
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, which='both')
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
 
 
 def plot(trials: list[dict[str, float]], result: Any, path: pathlib.Path) -> None:
@@ -89,8 +226,19 @@ def main(argv: list[str]) -> int:
     parser = ArgumentParser(prog='exo tune', description=__doc__.splitlines()[0])
     parser.add_argument('--low', default='pd', help=f'one of {", ".join(CONTROLLER_IDS)}')
     parser.add_argument('--high', default='time', help=f'one of {", ".join(GENERATOR_IDS)}')
-    parser.add_argument('--strides', type=int, default=4, help='strides per trial (default 4)')
+    parser.add_argument('--strides', type=int, default=4,
+                        help='strides per PD-step trial (default 4)')
     parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--plant', choices=PLANT_MODELS, default='simple',
+                        help='plant model (default simple)')
+    parser.add_argument('--learning-strides', type=int, default=40,
+                        help='strides per learning-step trial (default 40)')
+    parser.add_argument('--target-strides', type=float, default=10.0,
+                        help='learning step: strides to steady state (default 10, ch. 4.2.5)')
+    parser.add_argument('--seeds', type=int, nargs='+', default=None,
+                        help='learning step: walks averaged per trial (default: --seed)')
+    parser.add_argument('--skip-pd', action='store_true',
+                        help='learning controllers: keep the Table 4.4 K_p, K_d (no PD step)')
     parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('bags', 'tune'))
     parser.add_argument('--json', action='store_true')
     ns = parser.parse_args(argv)
@@ -100,34 +248,81 @@ def main(argv: list[str]) -> int:
         parser.error(f'--high must be one of {", ".join(GENERATOR_IDS)}, got {ns.high!r}')
     if ns.strides < 3:
         parser.error(f'--strides must be >= 3, got {ns.strides}')
-    from tqdm import tqdm
-    bar = tqdm(total=TuningParams().max_runs, desc='tune', unit='run', file=sys.stderr)
-    try:
-        result, trials = run_tuning(ns.low, ns.high, ns.strides, ns.seed,
-                                    progress=lambda: bar.update(1))
-    except (ValueError, TuningError) as exc:
-        bar.close()
-        print(f'exo tune: {exc}', file=sys.stderr)
+    if ns.learning_strides < 8:
+        parser.error(f'--learning-strides must be >= 8, got {ns.learning_strides}')
+    if not (math.isfinite(ns.target_strides) and ns.target_strides > 0.0):
+        parser.error(f'--target-strides must be > 0, got {ns.target_strides}')
+    names = {name for name, *_ in param_specs(ns.low)}
+    learning = learning_gain_name(ns.low) is not None
+    pd_step = {'kp_rad_per_nm', 'kd_s'} <= names and not (learning and ns.skip_pd)
+    if not pd_step and not learning:
+        print(f'exo tune: controller {ns.low!r} has neither kp_rad_per_nm / kd_s nor a learning '
+              f'gain to tune', file=sys.stderr)
         return 1
-    bar.close()
+    from tqdm import tqdm
+    out: dict[str, Any] = {'low': ns.low, 'high': ns.high, 'seed': ns.seed, 'plant': ns.plant}
+    fixed: dict[str, float] = {}
+    result = None
     try:
         ns.out.mkdir(parents=True, exist_ok=True)
-        figure = ns.out / f'tune_{ns.low}_{ns.high}.png'
-        plot(trials, result, figure)
     except OSError as exc:
         print(f'exo tune: cannot write {ns.out}: {exc.strerror}', file=sys.stderr)
         return 1
-    out = {'low': ns.low, 'high': ns.high, 'seed': ns.seed, 'figure': str(figure),
-           **{k: v for k, v in dataclasses.asdict(result).items() if k != 'trials'},
-           'runs': len(trials),
-           'thesis_kp_rad_per_nm': 0.093, 'thesis_kd_s': 0.010}
+    try:
+        if pd_step:
+            bar = tqdm(total=TuningParams().max_runs, desc='tune PD', unit='run', file=sys.stderr)
+            try:
+                result, trials = run_tuning(ns.low, ns.high, ns.strides, ns.seed,
+                                            progress=lambda: bar.update(1), plant=ns.plant)
+            finally:
+                bar.close()
+            figure = ns.out / f'tune_{ns.low}_{ns.high}.png'
+            plot(trials, result, figure)
+            out.update({'figure': str(figure),
+                        **{k: v for k, v in dataclasses.asdict(result).items() if k != 'trials'},
+                        'runs': len(trials), 'thesis_kp_rad_per_nm': TABLE_4_4_KP_RAD_PER_NM,
+                        'thesis_kd_s': 0.010})
+            if learning:
+                fixed = {'kp_rad_per_nm': result.kp_rad_per_nm, 'kd_s': result.kd_s}
+        if learning:
+            seeds = list(ns.seeds) if ns.seeds else [ns.seed]
+            lp = LearningTuningParams(target_strides=ns.target_strides,
+                                      kl_start_rad_per_nm=kl_opt_rad_per_nm(ns.plant) / 8.0)
+            bar = tqdm(total=lp.max_runs, desc='tune K_l', unit='run', file=sys.stderr)
+            try:
+                block = run_learning_tuning(ns.low, ns.high, ns.learning_strides, seeds,
+                                            ns.plant, fixed, lp, progress=lambda: bar.update(1))
+            finally:
+                bar.close()
+            block['kp_source'] = 'tuned (PD step)' if fixed else 'Table 4.4'
+            figure = ns.out / f'tune_learning_{ns.low}_{ns.high}.png'
+            plot_learning(block, figure)
+            block['figure'] = str(figure)
+            out['learning'] = block
+    except (ValueError, TuningError) as exc:
+        print(f'exo tune: {exc}', file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f'exo tune: cannot write {ns.out}: {exc.strerror}', file=sys.stderr)
+        return 1
     if ns.json:
-        print(json.dumps(out, sort_keys=True))
-    else:
+        from exo_bringup.experiments.common import to_jsonable
+        print(json.dumps(to_jsonable(out), sort_keys=True))
+        return 0
+    if result is not None:
         print(f'{ns.low} on {ns.high}: ultimate K_p {result.ultimate_kp_rad_per_nm:.3f} rad/N m, '
               f'period {result.oscillation_period_s * 1000:.0f} ms -> Ziegler-Nichols K_p '
               f'{result.zn_kp_rad_per_nm:.3f}, K_d {result.zn_kd_s:.4f} s -> tuned K_p '
               f'{result.kp_rad_per_nm:.3f}, K_d {result.kd_s:.4f} s (stance RMS error '
               f'{result.rms_error_nm:.2f} N m; thesis Table 4.4: K_p 0.093, K_d 0.010) '
-              f'[{len(trials)} runs, figure {figure}]')
+              f'[{out["runs"]} runs, figure {out["figure"]}]')
+    if learning:
+        b = out['learning']
+        tab = b['table_4_4']
+        print(f'{ns.low} on {ns.high}: K_l {b["learning_gain_rad_per_nm"]:.4f} rad/N m '
+              f'({b["ratio_to_kl_opt"]:.2f} K_l,opt, {b["ratio_to_table_4_4_kp"]:.2f} x Table 4.4 '
+              f'K_p) reaches steady state in {b["convergence_strides"]:.1f} strides (target '
+              f'{b["target_strides"]:g}); Table 4.4 K_I {tab["learning_gain_rad_per_nm"]:.4f}: '
+              f'{tab["convergence_strides"]:.1f} strides [{len(b["trials"]) + 1} runs, figure '
+              f'{b["figure"]}]')
     return 0

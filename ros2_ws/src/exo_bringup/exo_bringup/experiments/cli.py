@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""``./exo experiment torque-grid|ilc-gain|stiffness``: run a thesis experiment into a folder.
+"""``./exo experiment torque-grid|ilc-gain|stiffness|model-error``: run an experiment into a folder.
 
 Each run writes ``results.json`` and the figures to ``--out`` (default
 ``bags/experiments/<name>/<UTC timestamp>/`` relative to the working directory), first into
@@ -19,7 +19,7 @@ from typing import Any
 from exo_bringup.cliutil import ArgumentParser
 from exo_bringup.experiments import common
 
-EXPERIMENTS = ('torque-grid', 'ilc-gain', 'stiffness')
+EXPERIMENTS = ('torque-grid', 'ilc-gain', 'stiffness', 'model-error')
 
 
 def _module(name: str) -> Any:
@@ -29,6 +29,9 @@ def _module(name: str) -> Any:
     if name == 'ilc-gain':
         from exo_bringup.experiments import ilc_gain
         return ilc_gain
+    if name == 'model-error':
+        from exo_bringup.experiments import model_error
+        return model_error
     from exo_bringup.experiments import stiffness
     return stiffness
 

@@ -211,6 +211,13 @@ class PDModelParams:
     eq. 4.17 (eq. 4.6) is ``K~_C / R~``. ``model_torque_sign`` is +1 for the inversion of eq. 4.6
     (``theta_p = R theta_e + tau / K_t``), which the text says theta_mdl is generated from; the
     printed eq. 4.17 has a minus sign (-1) (doc/controllers.md).
+
+    ``model_offset_rad`` is not in eq. 4.17 (default 0): a constant added to theta_mdl, in rad
+    of pulley. It models an estimate error of the inverse model (the unmodelled cable slack or
+    length change of ch. 4.4, "slow changes in cable stiffness and length due to heating"); an
+    ankle-side length error ``d`` corresponds to ``R~ d``. Like ``r_tilde`` and
+    ``ankle_stiffness_nm_per_rad`` it lets experiments give the controller a wrong model without
+    touching the plant (``./exo experiment model-error``).
     """
 
     kp_rad_per_nm: float = _param(0.093, 0.0, 10.0, _KP_DOC)
@@ -222,6 +229,9 @@ class PDModelParams:
     model_torque_sign: float = _param(
         1.0, -1.0, 1.0, '+1: theta_mdl = theta_e R~ + tau_des / K~_t (inverse of eq. 4.6); '
         '-1: as printed in eq. 4.17')
+    model_offset_rad: float = _param(
+        0.0, -1.0, 1.0, 'constant added to theta_mdl, rad of pulley: a model (cable length / '
+        'slack) estimate error; not in eq. 4.17 (default 0)')
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -236,7 +246,8 @@ class PDModelParams:
 
 class PDStarModel(TorqueController):
     """L5 PD*+M, eq. 4.17: ``delta = -K_p e - K_d dtheta_p + (theta_mdl - theta_p)`` with
-    ``theta_mdl = theta_e R~ +- tau_des / K~_t`` (sign: :class:`PDModelParams`)."""
+    ``theta_mdl = theta_e R~ +- tau_des / K~_t (+ model_offset_rad)`` (sign and offset:
+    :class:`PDModelParams`)."""
 
     controller_id = 'pd_model'
 
@@ -246,7 +257,8 @@ class PDStarModel(TorqueController):
     def model_angle_rad(self, sample: LowLevelSample) -> float:
         p = self.params
         return (sample.ankle_angle_rad * p.r_tilde
-                + p.model_torque_sign * sample.desired_torque_nm / p.pulley_stiffness_nm_per_rad)
+                + p.model_torque_sign * sample.desired_torque_nm / p.pulley_stiffness_nm_per_rad
+                + p.model_offset_rad)
 
     def step(self, dt_s: float, sample: LowLevelSample) -> ControlTerms:
         p = self.params

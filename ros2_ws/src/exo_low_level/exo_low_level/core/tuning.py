@@ -22,6 +22,24 @@ Rules used (the thesis gives none; doc/controllers.md):
   the derivative term ``K_p T_d de/dt`` becomes ``K_d = K_p T_d K_t``;
 - step 4: coordinate search on K_p and K_d with multiplicative steps ``fine_steps``, accepting a
   change if it lowers the RMS error without raising the level above the threshold.
+
+Learning-gain step (ch. 4.2.5: "The iterative learning gain in L7 was tuned such that steady
+state was reached at approximately 10 strides, which led to a value of K_I that was about one
+tenth the tuned value of K_p"), :func:`tune_learning_gain`. ``run(K_l)`` is one experiment from
+an empty learned trajectory; it returns the stride-wise RMS torque error of consecutive strides
+from the first (unlearned) one. The thesis defines neither "steady state" nor how it was judged;
+here (doc/learning_gain_tuning.md):
+
+- convergence: least-squares fit ``e_n = c + a exp(-n / tau)`` (n = 0 for the first stride,
+  ``a, c >= 0``; the Fig. S4 model), and "strides to steady state" ``n_ss = 3 tau``: the stride
+  at which the fitted excess over the steady state ``c`` is ``exp(-3)`` = 5 % of its initial
+  value ``a``. A fit with ``a <= min_excess_ratio c`` (no decay the learning produced) has no
+  convergence (``inf``); a run whose last quarter is above ``divergence_ratio`` times its first
+  stride (or non-finite) diverged;
+- search: ``K_l`` from ``kl_start`` times ``kl_factor`` until ``n_ss <= target_strides``, then
+  ``bisection_steps`` geometric bisections; the result is the smallest gain tested that meets
+  the target (``n_ss`` falls with ``K_l``: a larger gain converges faster but feeds more of the
+  stride-to-stride noise into the learned trajectory, so the smallest sufficient gain is kept).
 """
 
 from __future__ import annotations
@@ -31,6 +49,7 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from scipy import optimize as spo
 from scipy import signal as sps
 
 Trace = np.ndarray | Sequence[np.ndarray]
@@ -265,3 +284,190 @@ def tune_pd(run: Callable[[float, float], Trace], dt_s: float,
         pass  # budget spent during fine tuning: keep the best so far
     return TuningResult(best.kp_rad_per_nm, best.kd_s, kp_hi, period, zn_kp, zn_kd,
                         best.rms_error_nm, best.oscillation_level_nm2_s, tuple(trials))
+
+
+# ---------------------------------------------------------------------------------------------
+# learning-gain step (ch. 4.2.5, L7)
+@dataclasses.dataclass(frozen=True)
+class LearningTuningParams:
+    """Attributes:
+        target_strides: strides to steady state wanted, 10 ("approximately 10 strides",
+            ch. 4.2.5).
+        time_constants: ``n_ss = time_constants * tau``; 3 (excess down to 5 %).
+        kl_start_rad_per_nm: first K_l tried (> 0).
+        kl_factor: geometric raise of K_l.
+        kl_max_rad_per_nm: give up above this K_l.
+        bisection_steps: geometric bisections between the last slow and the first fast gain.
+        min_excess_ratio: fitted initial excess ``a`` at or below this fraction of the steady
+            state ``c`` counts as no convergence (nothing learned).
+        divergence_ratio: last-quarter mean above this times the first stride counts as
+            divergence.
+        max_runs: budget of ``run`` calls.
+    """
+
+    target_strides: float = 10.0
+    time_constants: float = 3.0
+    kl_start_rad_per_nm: float = 0.001
+    kl_factor: float = 2.0
+    kl_max_rad_per_nm: float = 1.0
+    bisection_steps: int = 3
+    min_excess_ratio: float = 0.05
+    divergence_ratio: float = 1.2
+    max_runs: int = 30
+
+    def __post_init__(self) -> None:
+        for name in ('target_strides', 'time_constants', 'kl_start_rad_per_nm',
+                     'kl_max_rad_per_nm', 'divergence_ratio'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name} must be finite and > 0, got {value!r}')
+        if not (math.isfinite(self.kl_factor) and self.kl_factor > 1.0):
+            raise ValueError(f'kl_factor must be > 1, got {self.kl_factor!r}')
+        if self.kl_start_rad_per_nm > self.kl_max_rad_per_nm:
+            raise ValueError(f'kl_start_rad_per_nm {self.kl_start_rad_per_nm!r} > '
+                             f'kl_max_rad_per_nm {self.kl_max_rad_per_nm!r}')
+        if not (math.isfinite(self.min_excess_ratio) and self.min_excess_ratio >= 0.0):
+            raise ValueError(f'min_excess_ratio must be >= 0, got {self.min_excess_ratio!r}')
+        if self.bisection_steps < 0 or self.max_runs < 1:
+            raise ValueError(f'bisection_steps must be >= 0 and max_runs >= 1, got '
+                             f'{self.bisection_steps!r}, {self.max_runs!r}')
+
+
+@dataclasses.dataclass(frozen=True)
+class Convergence:
+    """Exponential fit of a stride-wise error sequence (see the module docstring).
+
+    ``steady_state_nm`` c, ``initial_excess_nm`` a, ``tau_strides``, ``r2`` of the fit,
+    ``strides_to_steady_state`` ``time_constants * tau`` (``inf`` without a learned decay),
+    ``diverged``.
+    """
+
+    steady_state_nm: float
+    initial_excess_nm: float
+    tau_strides: float
+    r2: float
+    strides_to_steady_state: float
+    diverged: bool
+
+
+def _exp(n: np.ndarray, c: float, a: float, tau: float) -> np.ndarray:
+    return c + a * np.exp(-n / tau)
+
+
+def fit_convergence(rmse_per_stride_nm: Sequence[float] | np.ndarray, time_constants: float = 3.0,
+                    min_excess_ratio: float = 0.05, divergence_ratio: float = 1.2,
+                    ) -> Convergence:
+    """Fit ``e_n = c + a exp(-n / tau)`` (a, c >= 0) to stride-wise RMS errors from stride 0.
+
+    Several starting time constants are tried and the least-squares best kept. Raises
+    ValueError for fewer than 4 strides.
+    """
+    y = np.asarray(rmse_per_stride_nm, float)
+    if y.size < 4:
+        raise ValueError(f'need at least 4 strides to fit a convergence, got {y.size}')
+    nan = math.nan
+    if not np.all(np.isfinite(y)):
+        return Convergence(nan, nan, nan, nan, math.inf, True)
+    n = np.arange(y.size, dtype=float)
+    q = max(1, y.size // 4)
+    diverged = bool(y[-q:].mean() > divergence_ratio * y[0])
+    c0 = float(max(y[-q:].mean(), 0.0))
+    best: tuple[float, tuple[float, float, float]] | None = None
+    for tau0 in (0.5, 2.0, y.size / 4.0, float(y.size)):
+        p0 = (c0, max(float(y[0]) - c0, 1e-6), tau0)
+        try:
+            popt, _ = spo.curve_fit(_exp, n, y, p0=p0,
+                                    bounds=([0.0, 0.0, 0.05], [np.inf, np.inf, 10.0 * y.size]),
+                                    maxfev=5000)
+        except (RuntimeError, ValueError):
+            continue
+        sse = float(np.sum((y - _exp(n, *popt)) ** 2))
+        if best is None or sse < best[0]:
+            best = (sse, (float(popt[0]), float(popt[1]), float(popt[2])))
+    if best is None:
+        return Convergence(nan, nan, nan, nan, math.inf, diverged)
+    sse, (c, a, tau) = best
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    r2 = 1.0 - sse / ss_tot if ss_tot > 0.0 else nan
+    learned = a > min_excess_ratio * c and not diverged
+    return Convergence(c, a, tau, r2, time_constants * tau if learned else math.inf, diverged)
+
+
+@dataclasses.dataclass(frozen=True)
+class LearningTrial:
+    """One call of ``run`` in :func:`tune_learning_gain`."""
+
+    stage: str  # 'raise' or 'bisect'
+    learning_gain_rad_per_nm: float
+    convergence: Convergence
+    mean_rmse_nm: float  # mean stride-wise RMS error of the run
+    meets_target: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class LearningTuningResult:
+    """The chosen K_l, its convergence, and every trial."""
+
+    learning_gain_rad_per_nm: float
+    convergence: Convergence
+    target_strides: float
+    trials: tuple[LearningTrial, ...]
+
+
+def tune_learning_gain(run: Callable[[float], Sequence[float]],
+                       params: LearningTuningParams | None = None) -> LearningTuningResult:
+    """Learning-gain step of ch. 4.2.5: the smallest K_l reaching steady state in ~10 strides.
+
+    Args:
+        run: ``run(K_l)`` -> stride-wise RMS torque error (N m) of consecutive strides from an
+            empty learned trajectory (stride 0 unlearned).
+        params: search settings (module docstring).
+
+    Raises:
+        TuningError: the learning diverged, or no gain up to ``kl_max_rad_per_nm`` (or within
+            the run budget) reached steady state within ``target_strides``.
+    """
+    p = params or LearningTuningParams()
+    trials: list[LearningTrial] = []
+
+    def evaluate(stage: str, kl: float) -> LearningTrial:
+        if len(trials) >= p.max_runs:
+            raise TuningError(f'run budget of {p.max_runs} experiments spent')
+        y = np.asarray(run(kl), float)
+        conv = fit_convergence(y, p.time_constants, p.min_excess_ratio, p.divergence_ratio)
+        trial = LearningTrial(stage, kl, conv,
+                              float(np.mean(y)) if np.all(np.isfinite(y)) else math.inf,
+                              not conv.diverged
+                              and conv.strides_to_steady_state <= p.target_strides)
+        trials.append(trial)
+        return trial
+
+    lo: LearningTrial | None = None
+    hi: LearningTrial | None = None
+    kl = p.kl_start_rad_per_nm
+    while kl <= p.kl_max_rad_per_nm * (1.0 + 1e-12):
+        t = evaluate('raise', kl)
+        if t.convergence.diverged:
+            raise TuningError(f'learning diverged at K_l = {kl!r} before reaching steady state '
+                              f'within {p.target_strides!r} strides')
+        if t.meets_target:
+            hi = t
+            break
+        lo = t
+        kl *= p.kl_factor
+    if hi is None:
+        raise TuningError(f'no K_l up to {p.kl_max_rad_per_nm!r} reached steady state within '
+                          f'{p.target_strides!r} strides')
+    if lo is not None:
+        try:
+            for _ in range(p.bisection_steps):
+                mid = math.sqrt(lo.learning_gain_rad_per_nm * hi.learning_gain_rad_per_nm)
+                t = evaluate('bisect', mid)
+                if t.meets_target:
+                    hi = t
+                else:
+                    lo = t
+        except TuningError:
+            pass  # budget spent: keep the smallest gain found that meets the target
+    return LearningTuningResult(hi.learning_gain_rad_per_nm, hi.convergence, p.target_strides,
+                                tuple(trials))
