@@ -24,6 +24,16 @@ How (b) measures (no node is changed for it):
     * jitter is taken from the sensor stamps recorded in the bag (the plant timer's period
       deviation, ``jitter_*``) and from the recorder's arrival times (``arrival_jitter_*``);
     * CPU per node: utime + stime from /proc/<pid>/stat over the measured window.
+Real-time run options (each reported in the graph objects of the JSON):
+    * the plant does not publish /exo/ground_truth (``publish_ground_truth:=false``, nothing in
+      the control path needs it; ``--ground-truth`` puts it back, ``ground_truth`` in the JSON);
+    * ``--dds-transport`` / ``--publication-mode`` (``dds_env``): Fast DDS 2.14 settings through
+      the environment of every graph process (FASTDDS_BUILTIN_TRANSPORTS,
+      RMW_FASTRTPS_PUBLICATION_MODE), the default leaves them unset;
+    * ``--compose-controllers``: an additional run (``graph_<rate>hz_composed``) with
+      torque_profile and torque_loop as two nodes on one EventsExecutor in ONE process
+      (component style, one process hop less on the sensor -> command path); the required
+      per-process ``graph_<rate>hz`` objects are measured as before.
 Child processes get SIGINT at the end and SIGKILL if they have not exited after a timeout.
 ``--recorder-soak SECONDS`` runs only the plant at ``--soak-rate-hz`` and the recorder and
 counts the sensor samples missing from the bag (message loss of the recorder).
@@ -81,9 +91,10 @@ def cpu_seconds(pid: int) -> float:
 class Processes:
     """Child processes that are always stopped: SIGINT, then SIGKILL after ``grace_s``."""
 
-    def __init__(self, log_dir: pathlib.Path, domain: int) -> None:
+    def __init__(self, log_dir: pathlib.Path, domain: int,
+                 extra_env: dict[str, str] | None = None) -> None:
         self.log_dir = log_dir
-        self.env = {**os.environ, 'ROS_DOMAIN_ID': str(domain)}
+        self.env = {**os.environ, **(extra_env or {}), 'ROS_DOMAIN_ID': str(domain)}
         self.procs: dict[str, subprocess.Popen] = {}
 
     def start(self, name: str, argv: list[str]) -> subprocess.Popen:
@@ -128,8 +139,9 @@ class Processes:
 
 
 @contextlib.contextmanager
-def processes(log_dir: pathlib.Path, domain: int) -> Iterator[Processes]:
-    procs = Processes(log_dir, domain)
+def processes(log_dir: pathlib.Path, domain: int,
+              extra_env: dict[str, str] | None = None) -> Iterator[Processes]:
+    procs = Processes(log_dir, domain, extra_env)
     try:
         yield procs
     finally:
@@ -172,6 +184,32 @@ def bench_lockstep(strides: int, domain: int) -> dict[str, float]:
         stats = runner.run(strides)
     return {'ticks': stats['ticks'], 'wall_s': stats['wall_s'],
             'realtime_factor': stats['realtime_factor']}
+
+
+# -- platform: how often this process does not run at all ------------------------------------
+def platform_stalls(duration_s: float, threshold_s: float = 0.2e-3,
+                    clock: Any = time.monotonic_ns) -> dict[str, float]:
+    """Busy-loop reading CLOCK_MONOTONIC for ``duration_s``: every gap between two consecutive
+    reads longer than ``threshold_s`` is time this process did not run (preempted, interrupted
+    or, in a VM, the virtual CPU not scheduled by the host). The floor under the graph's tail:
+    a gap longer than the control period delays every node alike, whatever they do.
+    ``clock`` (ns) is injectable for tests."""
+    limit = int(threshold_s * 1e9)
+    end = clock() + int(duration_s * 1e9)
+    gaps = []
+    last = clock()
+    while last < end:
+        now = clock()
+        if now - last > limit:
+            gaps.append(now - last)
+        last = now
+    g = np.array(gaps, dtype=float) / 1e6
+    return {'duration_s': duration_s, 'gaps_per_s': g.size / duration_s,
+            'gaps_over_1ms_per_s': float(np.sum(g > 1.0)) / duration_s,
+            'gaps_over_2ms_per_s': float(np.sum(g > 2.0)) / duration_s,
+            'gaps_over_10ms_per_s': float(np.sum(g > 10.0)) / duration_s,
+            'max_gap_ms': float(g.max()) if g.size else 0.0,
+            'stalled_pct': 100.0 * float(g.sum()) / 1e3 / duration_s}
 
 
 # -- (b) real-time graph, one process per node ---------------------------------------------------
@@ -320,11 +358,52 @@ GRAPH_NODES = {
     'ankle_plant': ('exo_plant_sim', 'ankle_plant',
                     'exo_plant_sim.nodes.ankle_plant:AnklePlantNode'),
 }
+# --compose-controllers: these nodes share one process and one executor
+COMPOSED = {'controllers': ('torque_profile', 'torque_loop')}
+# Fast DDS 2.14 / rmw_fastrtps (Jazzy) environment variables set by --dds-transport and
+# --publication-mode
+DDS_TRANSPORTS = ('DEFAULT', 'SHM', 'UDPv4', 'LARGE_DATA')
+PUBLICATION_MODES = ('SYNCHRONOUS', 'ASYNCHRONOUS', 'AUTO')
+
+
+def dds_environment(transport: str | None = None,
+                    publication_mode: str | None = None) -> dict[str, str]:
+    """Environment of the graph processes for the given Fast DDS settings (None: unset)."""
+    env = {}
+    if transport is not None:
+        if transport not in DDS_TRANSPORTS:
+            raise ValueError(f'dds transport must be one of {DDS_TRANSPORTS}, got {transport!r}')
+        env['FASTDDS_BUILTIN_TRANSPORTS'] = transport
+    if publication_mode is not None:
+        if publication_mode not in PUBLICATION_MODES:
+            raise ValueError(f'publication mode must be one of {PUBLICATION_MODES}, '
+                             f'got {publication_mode!r}')
+        env['RMW_FASTRTPS_PUBLICATION_MODE'] = publication_mode
+    return env
+
+
+@contextlib.contextmanager
+def environment(extra: dict[str, str]) -> Iterator[None]:
+    """``os.environ`` updated by ``extra`` inside the block (the probe's DDS participant)."""
+    saved = {k: os.environ.get(k) for k in extra}
+    os.environ.update(extra)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def node_command(node: str, executor: str) -> list[str]:
     """argv starting a graph node: its console script (``default``: the node's own main) or the
-    same node class on an EventsExecutor (``events``: :func:`run_node`, for comparison)."""
+    same node class on an EventsExecutor (``events``: :func:`run_node`, for comparison). A
+    :data:`COMPOSED` name starts its nodes in one process on one EventsExecutor."""
+    if node in COMPOSED:
+        specs = ','.join(GRAPH_NODES[n][2] for n in COMPOSED[node])
+        return [sys.executable, '-m', 'exo_bringup.bench', '--run-node', specs]
     pkg, exe, spec = GRAPH_NODES[node]
     if executor == 'default':
         return [str(script(pkg, exe))]
@@ -334,25 +413,27 @@ def node_command(node: str, executor: str) -> list[str]:
 
 
 def run_node(spec: str, args: list[str]) -> int:
-    """Run one node class (``module:Class``) on rclpy's EventsExecutor until SIGINT."""
+    """Run node classes (``module:Class[,module:Class...]``) in this process, all on one rclpy
+    EventsExecutor, until SIGINT (several: component style, as ``--compose-controllers``)."""
     import importlib
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
-    module, _, cls = spec.partition(':')
     rclpy.init(args=args)
-    node = None
+    nodes = []
     try:
-        node = getattr(importlib.import_module(module), cls)()
         executor = EventsExecutor()
-        executor.add_node(node)
+        for one in spec.split(','):
+            module, _, cls = one.partition(':')
+            nodes.append(getattr(importlib.import_module(module), cls)())
+            executor.add_node(nodes[-1])
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             for name in ('shutdown', 'close'):
                 if hasattr(node, name):
                     getattr(node, name)()
@@ -363,30 +444,58 @@ def run_node(spec: str, args: list[str]) -> int:
 
 def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib.Path,
                 warmup_s: float = 2.0, storage: str = 'mcap', startup_timeout_s: float = 60.0,
-                node_executor: str = 'default', rt_priority: int = 0) -> dict[str, Any]:
+                node_executor: str = 'default', rt_priority: int = 0, rt_scope: str = 'control',
+                ground_truth: bool = False,
+                dds_env: dict[str, str] | None = None, compose_controllers: bool = False,
+                name: str | None = None) -> dict[str, Any]:
     """Real-time graph with one process per node; metrics of :func:`analyze_graph` + CPU %.
 
-    ``rt_priority`` > 0 starts every node under ``chrt -f <rt_priority>`` (SCHED_FIFO, as on a
-    lab PC set up for real-time control; needs the permission to do so).
+    Args:
+        rt_priority: > 0 starts nodes under ``chrt -f <rt_priority>`` (SCHED_FIFO, as on a lab
+            PC set up for real-time control; needs the permission to do so).
+        rt_scope: ``control``: only the sensor -> command path gets ``rt_priority`` (plant,
+            controllers and the probe, i.e. this process while it measures), the recorder stays
+            at normal priority; ``all``: every node (the probe stays normal).
+        ground_truth: the plant publishes /exo/ground_truth (and the recorder records it).
+        dds_env: environment of every graph process and of the probe (:func:`dds_environment`).
+        compose_controllers: torque_profile and torque_loop in one process on one executor.
+        name: key / directory of the run (default ``graph_<rate>hz[_composed]``).
     """
-    name = f'graph_{int(rate_hz)}hz'
+    dds_env = dict(dds_env or {})
+    if name is None:
+        name = f'graph_{int(rate_hz)}hz' + ('_composed' if compose_controllers else '')
     run_dir = workdir / name
     run_dir.mkdir(parents=True, exist_ok=True)
     bag = run_dir / 'bag'
     rate = f'rate_hz:={rate_hz}'
+    controllers = {'torque_loop': ['-p', rate], 'torque_profile': ['-p', rate]}
+    if compose_controllers:
+        controllers = {'controllers': ['-p', rate]}  # rate_hz is global: both nodes
     args = {
         'recorder': ['-p', f'output:={bag}', '-p', f'storage:={storage}',
                      '-p', f'metadata_json:=\'{{"bench": "{name}"}}\''],
-        'torque_loop': ['-p', rate],
-        'torque_profile': ['-p', rate],
-        'ankle_plant': ['-p', 'mode:=realtime', '-p', rate],
+        **controllers,
+        'ankle_plant': ['-p', 'mode:=realtime', '-p', rate,
+                        '-p', f'publish_ground_truth:={str(ground_truth).lower()}'],
     }
+    if rt_scope not in ('control', 'all'):
+        raise ValueError(f"rt_scope must be 'control' or 'all', got {rt_scope!r}")
     prefix = ['chrt', '-f', str(rt_priority)] if rt_priority > 0 else []
-    nodes = {n: [*prefix, *node_command(n, node_executor), '--ros-args', *a]
+    nodes = {n: [*(prefix if rt_scope == 'all' or n != 'recorder' else []),
+                 *node_command(n, node_executor), '--ros-args', *a]
              for n, a in args.items()}
-    probe = Probe(domain)
+    probe_rt = rt_priority > 0 and rt_scope == 'control'
+    if probe_rt:  # before the probe's DDS threads start: they inherit the policy
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
     try:
-        with processes(run_dir, domain) as procs:
+        with environment(dds_env):
+            probe = Probe(domain)
+    except BaseException:
+        if probe_rt:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        raise
+    try:
+        with processes(run_dir, domain, dds_env) as procs:
             log(f'{name}: starting {", ".join(nodes)} (domain {domain})')
             for node, argv in nodes.items():
                 procs.start(node, argv)
@@ -411,9 +520,11 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
             probe.spin_for(0.3)  # commands of the last ticks still in flight
             probe.recording = False
             procs.check_alive()
-            codes = procs.stop(['ankle_plant', 'torque_profile', 'torque_loop', 'recorder'])
+            codes = procs.stop(['ankle_plant', *controllers, 'recorder'])
     finally:
         probe.close()
+        if probe_rt:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     span = t1 - t0
     cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / span for n in pids}
     cpu['bench_probe'] = 100.0 * (self_cpu1 - self_cpu0) / span
@@ -425,6 +536,12 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
     out['duration_s'] = span
     out['exit_codes'] = codes
     out['loadavg_1min'] = os.getloadavg()[0]
+    out['processes'] = {n: list(COMPOSED.get(n, (n,))) for n in nodes}
+    out['ground_truth'] = ground_truth
+    out['dds_env'] = dds_env
+    out['node_executor'] = node_executor
+    out['rt_priority'] = rt_priority
+    out['rt_scope'] = rt_scope
     return out
 
 
@@ -482,8 +599,13 @@ def recorder_soak(duration_s: float, rate_hz: float, domain: int, workdir: pathl
 # -- CLI -----------------------------------------------------------------------------------------
 def run(quick: bool, rates: list[float], workdir: pathlib.Path,
         duration_s: float | None = None, node_executor: str = 'default',
-        rt_priority: int = 0) -> dict[str, Any]:
-    """All parts; graph rates measured ``duration_s`` each (default 60 s, 20 s quick)."""
+        rt_priority: int = 0, compose_controllers: bool = False,
+        **graph_options: Any) -> dict[str, Any]:
+    """All parts; graph rates measured ``duration_s`` each (default 60 s, 20 s quick).
+
+    ``compose_controllers`` adds a ``graph_<rate>hz_composed`` run after each per-process one;
+    ``graph_options`` go to :func:`bench_graph` (ground_truth, dds_env).
+    """
     domain = domain_id()
     duration = duration_s if duration_s is not None else (20.0 if quick else 60.0)
     strides = 3 if quick else 10
@@ -499,10 +621,16 @@ def run(quick: bool, rates: list[float], workdir: pathlib.Path,
     result['lockstep'] = lock
     result['lockstep_realtime_factor'] = lock['realtime_factor']
     log(f'lockstep: {lock["realtime_factor"]:.2f}x real time')
-    for rate in rates:
-        key = f'graph_{int(rate)}hz'
+    stalls = platform_stalls(2.0 if quick else 5.0)
+    result['platform_stalls'] = stalls
+    log(f"platform: {stalls['gaps_over_2ms_per_s']:.1f} stalls > 2 ms per s, max "
+        f"{stalls['max_gap_ms']:.1f} ms, {stalls['stalled_pct']:.1f} % of the time not running")
+    runs = [(rate, composed) for rate in rates
+            for composed in ((False, True) if compose_controllers else (False,))]
+    for rate, composed in runs:
+        key = f'graph_{int(rate)}hz' + ('_composed' if composed else '')
         g = bench_graph(rate, duration, domain, workdir, node_executor=node_executor,
-                        rt_priority=rt_priority)
+                        rt_priority=rt_priority, compose_controllers=composed, **graph_options)
         result[key] = g
         log(f"{key}: latency p50 {g['latency_p50_ms']:.2f} / p99 {g['latency_p99_ms']:.2f} / "
             f"max {g['latency_max_ms']:.2f} ms, missed {g['missed_cycle_pct']:.3f} %, "
@@ -511,8 +639,11 @@ def run(quick: bool, rates: list[float], workdir: pathlib.Path,
 
 
 def _text(result: dict[str, Any]) -> str:
+    st = result['platform_stalls']
     lines = [f"offline closed loop: {result['offline_realtime_factor']:.1f}x real time",
-             f"lockstep graph:      {result['lockstep_realtime_factor']:.2f}x real time"]
+             f"lockstep graph:      {result['lockstep_realtime_factor']:.2f}x real time",
+             f"platform stalls:     {st['gaps_over_2ms_per_s']:.1f}/s > 2 ms, max "
+             f"{st['max_gap_ms']:.1f} ms, {st['stalled_pct']:.1f} % of the time"]
     for key in sorted(k for k in result if k.startswith('graph_')):
         g = result[key]
         lines.append(
@@ -541,10 +672,23 @@ def main(argv: list[str]) -> int:
     parser.add_argument('--soak-rate-hz', type=float, default=1000.0)
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     parser.add_argument('--node-executor', choices=('default', 'events'), default='default',
-                        help="default: each node's console script (rclpy.spin); events: the "
-                             'same node classes on an EventsExecutor, for comparison')
+                        help="default: each node's console script (its own main); events: "
+                             'the same node classes on the bench runner (EventsExecutor)')
     parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
-                        help='start the graph nodes with SCHED_FIFO priority N (chrt -f N)')
+                        help='SCHED_FIFO priority N (chrt -f N) for the control path (plant, '
+                             'controllers, probe; see --rt-scope)')
+    parser.add_argument('--rt-scope', choices=('control', 'all'), default='control',
+                        help='control: recorder at normal priority; all: every node')
+    parser.add_argument('--ground-truth', action='store_true',
+                        help='the plant also publishes /exo/ground_truth (off by default here)')
+    parser.add_argument('--dds-transport', choices=DDS_TRANSPORTS, default=None,
+                        help='FASTDDS_BUILTIN_TRANSPORTS of the graph processes (default unset)')
+    parser.add_argument('--publication-mode', choices=PUBLICATION_MODES, default=None,
+                        help='RMW_FASTRTPS_PUBLICATION_MODE of the graph processes (default '
+                             'unset)')
+    parser.add_argument('--compose-controllers', action='store_true',
+                        help='also run torque_profile + torque_loop in one process '
+                             '(graph_<rate>hz_composed)')
     ns = parser.parse_args(argv)
     with contextlib.ExitStack() as stack:
         if ns.keep is not None:
@@ -561,7 +705,10 @@ def main(argv: list[str]) -> int:
                 return 0 if all(result[t]['missing'] == 0 for t in
                                 ('/exo/sensors', '/exo/ground_truth')) else 1
             result = run(ns.quick, ns.rates, workdir, ns.duration, ns.node_executor,
-                         ns.rt_priority)
+                         ns.rt_priority, compose_controllers=ns.compose_controllers,
+                         rt_scope=ns.rt_scope,
+                         ground_truth=ns.ground_truth,
+                         dds_env=dds_environment(ns.dds_transport, ns.publication_mode))
         except KeyboardInterrupt:
             return 130
         except (RuntimeError, FileNotFoundError) as exc:

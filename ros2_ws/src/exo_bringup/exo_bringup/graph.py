@@ -164,7 +164,8 @@ class GraphRunner:
             for pub, topic in ((self.plant._truth_pub, '/exo/ground_truth'),
                                (self.high._phase_pub, '/exo/gait_phase'),
                                (self.low._stride_pub, '/exo/stride_summary')):
-                out.append((pub, r(topic), topic))
+                if pub is not None:  # ankle_plant publish_ground_truth:=false has none
+                    out.append((pub, r(topic), topic))
         return out
 
     def wait_connected(self, timeout_s: float = 10.0) -> None:

@@ -64,7 +64,8 @@ def test_bench_main_short_run_json(rclpy_context) -> None:
     res = subprocess.run(
         [sys.executable, '-c', 'import sys; from exo_bringup.bench import main; '
          'sys.exit(main(sys.argv[1:]))', '--quick', '--json', '--rates', '500',
-         '--duration', '3'], env=env, capture_output=True, text=True, timeout=170)
+         '--duration', '3', '--compose-controllers'], env=env, capture_output=True, text=True,
+        timeout=170)
     assert res.returncode == 0, res.stderr
     result = json.loads(res.stdout)
     for key in ('offline_realtime_factor', 'lockstep_realtime_factor'):
@@ -78,4 +79,46 @@ def test_bench_main_short_run_json(rclpy_context) -> None:
     assert set(g['cpu_pct']) == {'ankle_plant', 'torque_profile', 'torque_loop', 'recorder',
                                  'bench_probe'}
     assert all(code == 0 for code in g['exit_codes'].values()), g['exit_codes']
+    assert g['ground_truth'] is False and g['dds_env'] == {}
+    # --compose-controllers: torque_profile + torque_loop in one process, an additional object
+    c = result['graph_500hz_composed']
+    assert c['processes']['controllers'] == ['torque_profile', 'torque_loop']
+    assert set(c['cpu_pct']) == {'ankle_plant', 'controllers', 'recorder', 'bench_probe'}
+    assert c['ticks'] > 0 and math.isfinite(c['latency_p50_ms'])
+    assert all(code == 0 for code in c['exit_codes'].values()), c['exit_codes']
     assert 'graph_500hz' in res.stderr  # progress goes to stderr
+    assert 0.0 <= result['platform_stalls']['stalled_pct'] <= 100.0
+
+
+def test_platform_stalls_counts_the_gaps_of_a_scripted_clock() -> None:
+    """Reads every 0.1 ms for 1 s except gaps of 0.5 ms, 3 ms and 12 ms (ns clock)."""
+    times, t = [], 0
+    gaps = {1000: 500_000, 2000: 3_000_000, 3000: 12_000_000}
+    while t <= 1_100_000_000:
+        times.append(t)
+        t += gaps.get(len(times), 100_000)
+    it = iter(times)
+    out = bench.platform_stalls(1.0, clock=lambda: next(it))
+    assert out['gaps_per_s'] == pytest.approx(3.0, abs=1e-12)
+    assert out['gaps_over_1ms_per_s'] == pytest.approx(2.0, abs=1e-12)
+    assert out['gaps_over_2ms_per_s'] == pytest.approx(2.0, abs=1e-12)
+    assert out['gaps_over_10ms_per_s'] == pytest.approx(1.0, abs=1e-12)
+    assert out['max_gap_ms'] == pytest.approx(12.0, abs=1e-9)
+    assert out['stalled_pct'] == pytest.approx(100.0 * 15.5e-3, rel=1e-9)
+
+
+def test_dds_environment_names_and_validation() -> None:
+    assert bench.dds_environment() == {}
+    assert bench.dds_environment('SHM', 'SYNCHRONOUS') == {
+        'FASTDDS_BUILTIN_TRANSPORTS': 'SHM', 'RMW_FASTRTPS_PUBLICATION_MODE': 'SYNCHRONOUS'}
+    with pytest.raises(ValueError, match='dds transport'):
+        bench.dds_environment('TCP')
+    with pytest.raises(ValueError, match='publication mode'):
+        bench.dds_environment(publication_mode='FAST')
+
+
+def test_composed_controllers_start_in_one_process() -> None:
+    argv = bench.node_command('controllers', 'default')
+    assert argv[1:4] == ['-m', 'exo_bringup.bench', '--run-node']
+    assert argv[4].split(',') == [bench.GRAPH_NODES['torque_profile'][2],
+                                  bench.GRAPH_NODES['torque_loop'][2]]

@@ -115,7 +115,9 @@ def _setpoint(tick: int, torque: float, stance: bool = True):
 
 def test_loop_estop_latches_until_reset(make_node, spin_until) -> None:
     from std_srvs.srv import Trigger
-    make_node(TorqueLoopNode)
+    # the test publishes at its own (wall-clock) pace: keep the sensor watchdog, which has its
+    # own tests, out of the e-stop sequence
+    make_node(TorqueLoopNode, parameter_overrides=[Parameter('sensor_timeout_ticks', value=5000)])
     rig = Rig(make_node, spin_until)
     rig.connected(rig.sensor_pub)
     rig.connected(rig.setpoint_pub, 2)
@@ -228,3 +230,47 @@ def test_plant_realtime_watchdog_stops_motor_on_stale_commands(make_node, spin_u
     # 100 ticks (0.2 s) after the stop the velocity loop (tau 3.2 ms) has decayed to nothing
     assert spin_until(lambda: len(got) > n + 100, timeout_s=5.0)
     assert abs(got[-1].motor_velocity_rad_s) < 1e-6  # motor stopped
+
+
+def test_loop_sensor_watchdog_runs_per_timeout_and_stops_motor(make_node, spin_until) -> None:
+    """The watchdog timer runs once per sensor_timeout_ticks periods (not every tick); when a
+    whole watchdog period passes without a sensor sample it commands zero velocity."""
+    from exo_msgs.msg import FaultStatus
+    node = make_node(TorqueLoopNode, parameter_overrides=[
+        Parameter('sensor_timeout_ticks', value=5)])
+    assert node._watchdog.timer_period_ns == 5 * 2_000_000  # 5 ticks at 500 Hz
+    rig = Rig(make_node, spin_until)
+    rig.connected(rig.sensor_pub)
+    rig.connected(rig.setpoint_pub, 2)
+    rig.sensor_pub.publish(sensors(0, True, torque=5.0))
+    rig.setpoint_pub.publish(_setpoint(0, 20.0))
+    assert spin_until(lambda: len(rig.commands) >= 1)
+    assert rig.commands[0].desired_motor_velocity_rad_s > 0.0
+    assert not rig.commands[0].fault_flags & FaultStatus.FAULT_STALE_SENSORS
+    # silence: the next commands are the watchdog's zero-velocity stops for the last tick
+    assert spin_until(lambda: any(c.fault_flags & FaultStatus.FAULT_STALE_SENSORS
+                                  for c in rig.commands))
+    stops = [c for c in rig.commands if c.fault_flags & FaultStatus.FAULT_STALE_SENSORS]
+    assert all(c.tick == 0 and c.desired_motor_velocity_rad_s == 0.0 for c in stops)
+    assert node.latched_flags & FaultStatus.FAULT_STALE_SENSORS
+    res = node.set_parameters([Parameter('sensor_timeout_ticks', value=7)])
+    assert res[0].successful
+    assert node._watchdog.timer_period_ns == 7 * 2_000_000
+
+
+def test_plant_ground_truth_can_be_switched_off(make_node, spin_until) -> None:
+    from rclpy.node import Node
+
+    from exo_msgs.msg import AnkleSensors
+    from exo_plant_sim.nodes.ankle_plant import AnklePlantNode
+    plant = make_node(AnklePlantNode, parameter_overrides=[
+        Parameter('mode', value='realtime'), Parameter('publish_ground_truth', value=False)])
+    rig = make_node(Node, 'truth_rig')
+    got: list = []
+    rig.create_subscription(AnkleSensors, '/exo/sensors', got.append, 1000)
+    assert spin_until(lambda: len(got) > 3)
+    assert rig.count_publishers('/exo/ground_truth') == 0
+    assert plant._truth_pub is None
+    # and the default keeps it (lockstep: nothing published until kicked, the publisher exists)
+    make_node(AnklePlantNode)
+    assert spin_until(lambda: rig.count_publishers('/exo/ground_truth') == 1)

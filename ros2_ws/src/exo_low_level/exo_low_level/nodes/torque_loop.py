@@ -15,8 +15,12 @@ The command for tick k is computed once both the sensor sample and the setpoint 
 arrived (lockstep and real time alike). A setpoint more than ``setpoint_timeout_ticks`` behind
 the sensors is stale: zero desired torque and swing slack tracking (FAULT_STALE_SETPOINT). No
 sensor sample for ``sensor_timeout_ticks`` periods (node clock: sim time in lockstep) publishes a
-zero-velocity command (FAULT_STALE_SENSORS). The controller is chosen by ``controller`` and is
-switched at the next heel strike; gains are ``<controller>.<name>`` parameters, validated.
+zero-velocity command (FAULT_STALE_SENSORS); the watchdog timer runs once per
+``sensor_timeout_ticks`` periods (not every tick: one executor wake-up per tick less) and fires
+when a whole watchdog period passed without a sensor sample, i.e. between
+``sensor_timeout_ticks`` and twice that many periods after the last one. The controller is
+chosen by ``controller`` and is switched at the next heel strike; gains are
+``<controller>.<name>`` parameters, validated.
 """
 
 from __future__ import annotations
@@ -109,7 +113,7 @@ class TorqueLoopNode(FaultLatch, Node):
         self._latest_setpoint_tick = -1
         self._last_sensor_tick = -1
         self._last_commanded_tick = -1
-        self._ticks_since_sensor = 0
+        self._sensors_since_watchdog = 0
         self._stride_index: int | None = None
         self.metrics = StrideMetrics()
         self._diverged_seen = 0
@@ -120,7 +124,8 @@ class TorqueLoopNode(FaultLatch, Node):
         self.commands = 0
         self.stale_count = 0
         self.nonfinite_count = 0
-        self._watchdog = self.create_timer(self.dt_s, self._on_watchdog)
+        self._watchdog = self.create_timer(self.dt_s * self._sensor_timeout_ticks,
+                                           self._on_watchdog)
         self.create_timer(1.0, self._publish_faults)
 
     # -- parameters ----------------------------------------------------------------------------
@@ -162,6 +167,10 @@ class TorqueLoopNode(FaultLatch, Node):
             self._setpoint_timeout_ticks = int(changes['setpoint_timeout_ticks'])
         if 'sensor_timeout_ticks' in changes:
             self._sensor_timeout_ticks = int(changes['sensor_timeout_ticks'])
+            if hasattr(self, '_watchdog'):  # not during __init__
+                self.destroy_timer(self._watchdog)
+                self._watchdog = self.create_timer(self.dt_s * self._sensor_timeout_ticks,
+                                                   self._on_watchdog)
         if controller is not None:
             self.core.request_controller(controller)  # applied at the next heel strike
         return SetParametersResult(successful=True)
@@ -186,7 +195,7 @@ class TorqueLoopNode(FaultLatch, Node):
 
     # -- data flow -----------------------------------------------------------------------------
     def _on_sensors(self, msg: AnkleSensors) -> None:
-        self._ticks_since_sensor = 0
+        self._sensors_since_watchdog += 1
         self._last_sensor_tick = msg.tick
         self._sensors[msg.tick] = msg
         if msg.tick in self._setpoints:
@@ -210,9 +219,9 @@ class TorqueLoopNode(FaultLatch, Node):
                     del store[k]
 
     def _on_watchdog(self) -> None:
-        self._ticks_since_sensor += 1
-        if (self._last_sensor_tick >= 0
-                and self._ticks_since_sensor > self._sensor_timeout_ticks):
+        fresh = self._sensors_since_watchdog
+        self._sensors_since_watchdog = 0
+        if self._last_sensor_tick >= 0 and fresh == 0:
             self.stale_count += 1
             self._raise(FaultStatus.FAULT_STALE_SENSORS, 'sensors stale: motor stopped')
             cmd = MotorCommand()
@@ -221,7 +230,6 @@ class TorqueLoopNode(FaultLatch, Node):
             cmd.controller = self.core.controller.controller_id
             cmd.fault_flags = FaultStatus.FAULT_STALE_SENSORS
             self._cmd_pub.publish(cmd)
-            self._ticks_since_sensor = 0
 
     def _compute(self, tick: int, stale: bool = False) -> None:
         if tick <= self._last_commanded_tick:

@@ -10,10 +10,15 @@ Topics:
 Modes (DESIGN.md):
     ``realtime``: a timer at ``rate_hz`` steps the plant with the latest command (zero-order
     hold); a command older than ``command_timeout_ticks`` stops the motor (FAULT_STALE_COMMAND).
+    (A dedicated thread sleeping to absolute deadlines instead of the rclpy timer was measured
+    and did not help: exo_bringup/doc/performance.md.)
     ``lockstep``: the plant publishes tick k and steps only when the command for tick k arrives;
     if none arrives within ``lockstep_timeout_s`` of wall time it steps with zero velocity
     (FAULT_LOCKSTEP_TIMEOUT). Tick 0 goes out once ``min_sensor_subscribers`` are matched
     (``autostart``) or when the graph runner calls :meth:`AnklePlantNode.kick`.
+
+``publish_ground_truth`` (default true) can switch /exo/ground_truth off, e.g. in real-time
+runs where nothing analyses it (it doubles the plant's publishing and the recorder's load).
 
 Physical constants are read-only parameters (set at start, e.g. with ``-p delay_s:=0.006``);
 ``model`` chooses the foundation's simple plant or the full plant (``-p model:=full
@@ -26,7 +31,12 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -102,6 +112,9 @@ class AnklePlantNode(FaultLatch, Node):
         self.declare_parameter('min_sensor_subscribers', 2, ParameterDescriptor(
             description='lockstep autostart: subscribers of /exo/sensors to wait for',
             read_only=True, integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
+        self.declare_parameter('publish_ground_truth', True, ParameterDescriptor(
+            description='publish /exo/ground_truth (analysis only; off in real-time benches)',
+            read_only=True))
         self.declare_parameter('model', 'simple', ParameterDescriptor(
             description="plant model: 'simple' (foundation slice) or 'full' (thesis ch. 4.2.2-"
                         '4.2.3: stiffening rope, friction, slack, drift, human impedance)',
@@ -125,6 +138,8 @@ class AnklePlantNode(FaultLatch, Node):
         if self.mode not in ('lockstep', 'realtime'):
             raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
         self.dt_s = 1.0 / gp('rate_hz').value
+        self.publish_ground_truth = bool(gp('publish_ground_truth').value)
+        self._command_timeout_ticks = int(gp('command_timeout_ticks').value)
         self.seed = int(gp('seed').value)
         if device is None and model == 'full':
             from exo_plant_sim.core.ankle_plant import AnklePlant, AnklePlantParams
@@ -141,8 +156,9 @@ class AnklePlantNode(FaultLatch, Node):
         self.device = device
 
         self._sensor_pub = self.create_publisher(AnkleSensors, '/exo/sensors', CONTROL_QOS)
-        self._truth_pub = self.create_publisher(PlantGroundTruth, '/exo/ground_truth',
-                                                CONTROL_QOS)
+        self._truth_pub = (self.create_publisher(PlantGroundTruth, '/exo/ground_truth',
+                                                 CONTROL_QOS)
+                           if self.publish_ground_truth else None)
         self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', 10)
         self._clock_pub = (self.create_publisher(Clock, '/clock', CONTROL_QOS)
                            if self.mode == 'lockstep' else None)
@@ -159,6 +175,7 @@ class AnklePlantNode(FaultLatch, Node):
         self.ignored_commands = 0
         self.latched_flags = 0
         self._wait_since = time.monotonic()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         if self.mode == 'lockstep':
             self._kick_timer = (self.create_timer(0.02, self._try_autostart)
                                 if gp('autostart').value else None)
@@ -168,6 +185,12 @@ class AnklePlantNode(FaultLatch, Node):
             self._publish_sample()
             self.create_timer(self.dt_s, self._on_realtime_tick)
         self.create_timer(1.0, self._publish_faults)
+
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        for p in params:
+            if p.name == 'command_timeout_ticks':
+                self._command_timeout_ticks = int(p.value)
+        return SetParametersResult(successful=True)
 
     # -- lockstep ------------------------------------------------------------------------------
     def kick(self) -> None:
@@ -219,13 +242,13 @@ class AnklePlantNode(FaultLatch, Node):
     def _on_realtime_tick(self) -> None:
         if self.stopped:
             return
-        limit = self.get_parameter('command_timeout_ticks').value
         command = self.latest_command_rad_s
-        if self.sample.tick - self.latest_command_tick > limit:
-            if command != 0.0 or self.latest_command_tick >= 0:
+        command_tick = self.latest_command_tick
+        if self.sample.tick - command_tick > self._command_timeout_ticks:
+            if command != 0.0 or command_tick >= 0:
                 self.stale_count += 1
             command = 0.0
-            if self.latest_command_tick >= 0:
+            if command_tick >= 0:
                 self._raise(FaultStatus.FAULT_STALE_COMMAND, 'motor command stale: motor stopped')
         self._advance(command)
 
@@ -249,7 +272,7 @@ class AnklePlantNode(FaultLatch, Node):
         msg.emg_v = s.emg_v
         msg.fault_flags = s.fault_flags
         self._sensor_pub.publish(msg)
-        truth = self.device.truth()
+        truth = self.device.truth() if self._truth_pub is not None else None
         if truth is not None:
             t = PlantGroundTruth()
             t.header.stamp = stamp
