@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 from exo_high_level.core.nmm import (
     NMMParams,
@@ -19,7 +20,7 @@ from exo_high_level.core.nmm import (
     series_force,
 )
 from exo_high_level.core.types import HighLevelInput
-from exo_high_level.core.walking import ankle_angle_rad
+from exo_high_level.core.walking import STANCE_END_PHASE, ankle_angle_rad, simulate_strides
 
 P = NMMParams()
 PERIOD_S = 1.1
@@ -279,6 +280,99 @@ def test_reflex_stance_only_option_uses_prestim_in_swing() -> None:
     for _ in range(30):
         nmm.step(0.002, _inp(-0.1, stance=False))
     assert nmm.stim == pytest.approx(P.prestim)
+
+
+def test_reflex_is_stance_only_by_default() -> None:
+    """Default: Stim = PreStim in swing, the delayed force feedback again from heel strike."""
+    assert P.reflex_stance_only
+    dt = 0.002
+    nmm = NMMProfile(P, dt)
+    forces = []
+    for _ in range(50):
+        nmm.step(dt, _inp(0.0, stance=False))
+        forces.append(nmm.force_n)
+        assert nmm.stim == pytest.approx(P.prestim, abs=1e-15)
+    nmm.step(dt, _inp(0.0, stance=True))  # heel strike: the reflex uses F(t - D_R) again
+    delayed = 0.5 * (forces[-11] + forces[-10])
+    assert delayed > 20.0
+    assert nmm.stim == pytest.approx(P.prestim + P.reflex_gain_per_n * delayed, rel=1e-12)
+
+
+# --- why the reflex must be off in swing (doc/generators.md, 'H3 NMM: the reflex in swing') --
+
+def _ref_isometric_force(angle_rad: float, act: float) -> float:
+    """F_mtu of the isometric (v_ce = 0) muscle at activation ``act``, independent of the core:
+    F_max act f_L(l_ce) + F_pe(l_ce) = F_se(l_mtu - l_ce) solved with brentq."""
+    l_mtu = P.l_mtu_0_m - P.moment_arm_m * angle_rad
+    hi = l_mtu - P.l_se_slack_m
+
+    def g(l_ce: float) -> float:
+        return P.f_max_n * act * _ref_fl(l_ce) + _ref_fpe(l_ce) - _ref_fse(l_mtu - l_ce)
+
+    l_ce = brentq(g, hi - 0.02, hi, xtol=1e-15)
+    return _ref_fse(l_mtu - l_ce)
+
+
+def _static_loop_gain(angle_rad: float, act: float) -> float:
+    """K_R dF_iso/dAct: the reflex loop gain of the isometric muscle (central difference)."""
+    h = 1e-6
+    slope = (_ref_isometric_force(angle_rad, act + h)
+             - _ref_isometric_force(angle_rad, act - h)) / (2.0 * h)
+    return P.reflex_gain_per_n * slope
+
+
+def test_reflex_loop_gain_exceeds_one_near_neutral() -> None:
+    """With the seed's parameters the positive force feedback is unstable at the heel-strike
+    ankle angle (theta_e ~ 0): a reflex left on saturates the isometric muscle."""
+    assert _static_loop_gain(0.0, P.pre_act) == pytest.approx(1.38, abs=0.01)
+    assert _static_loop_gain(0.10, P.pre_act) > 1.0
+    assert _static_loop_gain(0.20, P.pre_act) < 1.0
+
+
+def test_swing_at_neutral_saturates_the_always_on_reflex_but_not_the_stance_reflex() -> None:
+    """A swing held at theta_e = 0 for 0.8 s, then heel strike: the stance-only reflex
+    enters stance at the PreAct isometric equilibrium (output K_nmm (F + tau_o) ~ 0.9 N m),
+    the always-on reflex at full stimulation (~31 N m; from rest it saturates in about 0.5 s,
+    and on a walking ankle it never comes to rest: Act stays above 0.2 through swing)."""
+    dt = 0.002
+    out = {}
+    for stance_only in (True, False):
+        nmm = NMMProfile(NMMParams(reflex_stance_only=stance_only), dt)
+        for _ in range(400):
+            nmm.step(dt, _inp(0.0, stance=False))
+        act_swing, stim_swing = nmm.act, nmm.stim  # at the end of swing
+        out[stance_only] = (nmm.step(dt, _inp(0.0, stance=True)), stim_swing, act_swing)
+    f_rest = _ref_isometric_force(0.0, P.pre_act)
+    tau_rest = P.gain_nm_per_n * (f_rest + P.offset_n)
+    assert out[True][0] == pytest.approx(tau_rest, abs=0.05)
+    assert out[True][2] == pytest.approx(P.pre_act, abs=1e-3)
+    f_sat = _ref_isometric_force(0.0, P.stim_max)
+    assert out[False][1] == pytest.approx(P.stim_max)
+    assert out[False][2] > 0.99
+    assert out[False][0] == pytest.approx(P.gain_nm_per_n * (f_sat + P.offset_n), rel=0.02)
+    assert out[False][0] > 25.0
+
+
+def test_template_gait_desired_torque_starts_near_zero_at_heel_strike() -> None:
+    """On the walking template (heel strike at theta_e = 0, stance = first 65 %), the default
+    NMM enters stance near zero and rises to a push-off peak (thesis Fig. 4.10); with the
+    reflex left on in swing it enters every stance near its saturated value."""
+    dt = 0.002
+    rng = np.random.default_rng(0)
+    peak_pct = {}
+    for stance_only in (True, False):
+        t, _, tau = simulate_strides(NMMProfile(NMMParams(reflex_stance_only=stance_only), dt),
+                                     PERIOD_S, dt, 3, rng)
+        stance = t < STANCE_END_PHASE * PERIOD_S
+        first = t < 0.05 * PERIOD_S
+        peak = tau[stance].max()
+        peak_pct[stance_only] = 100.0 * t[np.argmax(np.where(stance, tau, -1.0))] / PERIOD_S
+        if stance_only:
+            assert tau[first].max() < 0.05 * peak
+        else:
+            assert tau[0] > 0.4 * peak
+        assert peak > 30.0
+    assert 35.0 < peak_pct[True] < 55.0
 
 
 def test_output_conditioning_offset_gain_and_filter_steady_state() -> None:

@@ -24,7 +24,14 @@ equation has ``- (1 - Stim) / t_d``, which makes a resting muscle activate itsel
 above are the standard ones consistent with the printed parameters; ``activation_form='printed'``
 selects the printed activation sign (activation then clipped to [0, 1]); see doc/generators.md.
 
-Reflex (ch. 4.2.4): ``Stim(t) = clip(PreStim + K_R F_mtu(t - D_R), stim_min, stim_max)``.
+Reflex (ch. 4.2.4): ``Stim(t) = clip(PreStim + K_R F_mtu(t - D_R), stim_min, stim_max)``
+in stance and ``Stim = PreStim`` in swing (``reflex_stance_only=True``, the default: the
+stance force reflex of Geyer & Herr 2010, the thesis' [113]; the thesis does not say). With
+the seed's parameters the static loop gain of the reflex at theta_e = 0 (K_R times the slope
+of the isometric force against activation at Act = PreAct) is 1.38 > 1 (above 1 for any
+theta_e below about 0.15 rad), so a reflex left on in swing saturates the muscle during the
+late-swing return to neutral and the generator enters every stance at about 27 N m instead
+of near zero (doc/generators.md, 'H3 NMM: the reflex in swing').
 Kinematics (not in the seed): ``l_mtu = l_mtu,0 - r theta_e`` with a constant moment arm
 ``r = 0.05 m`` (the soleus r_0 of Geyer & Herr 2010, IEEE TNSRE 18(3)), plantarflexion
 (theta_e > 0) shortening the virtual plantarflexor. The MTU velocity enters through the change
@@ -85,7 +92,11 @@ class NMMParams:
         activation_form: 'standard' or 'printed' (sign of the deactivation term).
         integrator: 'bdf2' (default) or 'euler' (backward Euler) for l_ce.
         reflex_stance_only: the force feedback acts only in stance (Stim = PreStim in swing), as
-            the stance reflexes of Geyer & Herr 2010; the thesis does not say, default False.
+            the stance reflexes of Geyer & Herr 2010 (the thesis' [113]); the thesis does not
+            say. Default True: with False the positive feedback (loop gain > 1 near neutral)
+            saturates the muscle in late swing and the desired torque starts every stance at
+            about 27 N m, which contradicts the thesis' NMM profile (Fig. 4.10); see
+            doc/generators.md.
     """
 
     reflex_gain_per_n: float = 0.002
@@ -114,7 +125,7 @@ class NMMParams:
     moment_arm_m: float = 0.05
     activation_form: str = 'standard'
     integrator: str = 'bdf2'
-    reflex_stance_only: bool = False
+    reflex_stance_only: bool = True
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
