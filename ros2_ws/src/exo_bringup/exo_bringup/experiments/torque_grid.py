@@ -332,8 +332,10 @@ def headline(result: dict[str, Any]) -> str:
     f = result['findings']
     lines.append(f"lowest stride error: {f['lowest_stride_error']}")
     if 'pd_dlrn_stride_reduction_vs_pd_pct' in f:
-        lines.append('PD*+dLRN vs PD*: stride error -' + ', '.join(
-            f'{v:.0f} %' for v in f['pd_dlrn_stride_reduction_vs_pd_pct'].values())
-            + '; average stride -' + ', '.join(
-            f'{v:.0f} %' for v in f['pd_dlrn_avg_reduction_vs_pd_pct'].values()))
+        def below(key: str) -> str:
+            return ', '.join(f'{HIGH_NAMES[h]} {f[key][h]:.0f} %' for h in highs if h in f[key])
+
+        lines.append('PD*+dLRN below PD*: stride error '
+                     + below('pd_dlrn_stride_reduction_vs_pd_pct')
+                     + '; average stride ' + below('pd_dlrn_avg_reduction_vs_pd_pct'))
     return '\n'.join(lines)
