@@ -5,6 +5,7 @@ in SS-SR), and the start of the ch. 3.5.1 simulation."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -78,6 +79,62 @@ def test_passivity_without_interaction_controller(seed):
     assert np.all(d_v <= e_in + 0.01 * scale)                       # passivity
     assert np.max(np.abs(d_v + e_w - e_in)) <= 0.01 * scale         # the energy balance itself
     assert e_w[-1] > 0.0 and np.all(log.storage_j >= 0.0)
+
+
+# Starts in TS-SR between x_i and x_des that the hypothesis test above found: with the printed
+# stiffness in S-SR (k_p of the short delta x of eq. 3.4) the 1 kHz loop injected energy
+# (balance errors 5.7 %, 110 %, 33 %, 2.8 % of V(0) + int W) and reached 54, 1000, 651, 78 N m
+# (doc/arm_controller.md, 'Energy injection in TS-SR').
+TS_SR_SEEDS = (268435456, 1566923138, 1033071480, 1243185673)
+
+
+def _passivity_run(seed, form=None):
+    rng = np.random.default_rng(seed)
+    plant, ctrl = _setup(rng, _random_offset(rng), interaction=False)
+    if form is not None:
+        eng = dataclasses.replace(ctrl.params.engineer, stop_stiffness_form=form)
+        ctrl.set_params(dataclasses.replace(ctrl.params, engineer=eng))
+    log = run_closed_loop(plant, ctrl, RandomForce(rng, 2, scale_n=3.0), 1.0, DT)
+    d_v, e_w, e_in = _energy(log)
+    return log, d_v, e_w, e_in, log.storage_j[0] + e_w[-1]
+
+
+@pytest.mark.parametrize('seed', TS_SR_SEEDS)
+def test_transition_region_starts_keep_the_energy_balance_and_a_bounded_torque(seed):
+    """Eq. 3.32 on the seeds above, and the torque stays far from the 1000 N m limit."""
+    log, d_v, e_w, e_in, scale = _passivity_run(seed)
+    assert Region(int(log.region[0])) in (Region.TS_SR, Region.SS_SR)
+    assert np.all(d_v <= e_in + 0.01 * scale)
+    assert np.max(np.abs(d_v + e_w - e_in)) <= 0.01 * scale
+    assert e_w[-1] > 0.0 and np.all(log.storage_j >= 0.0)
+    assert np.max(np.abs(log.torque_nm)) < 25.0 and not np.any(log.saturated)
+
+
+def test_printed_stop_stiffness_reproduces_the_defect():
+    """The regression above can fail: the printed form on seed 1566923138 hits the limit."""
+    log, d_v, e_w, e_in, scale = _passivity_run(1566923138, form='printed')
+    assert np.any(log.saturated)
+    assert np.max(np.abs(d_v + e_w - e_in)) > 0.5 * scale
+
+
+@pytest.mark.parametrize('seed', [1107076501, 461373844])
+def test_semi_implicit_adaptation_step_keeps_the_balance_of_fast_r_dr_sweeps(seed):
+    """The remaining failures of the passivity test (doc/arm_controller.md, 'Remaining
+    failures'): the forward-Euler update of eq. 3.9 misses the 1 % balance on these seeds (1.5 %);
+    applying the same update before term c keeps it."""
+    results = {}
+    for step in ('explicit', 'semi_implicit'):
+        rng = np.random.default_rng(seed)
+        plant, ctrl = _setup(rng, _random_offset(rng), interaction=False)
+        eng = dataclasses.replace(ctrl.params.engineer, adaptation_step=step)
+        ctrl.set_params(dataclasses.replace(ctrl.params, engineer=eng))
+        log = run_closed_loop(plant, ctrl, RandomForce(rng, 2, scale_n=3.0), 1.0, DT)
+        d_v, e_w, e_in = _energy(log)
+        scale = log.storage_j[0] + e_w[-1]
+        results[step] = np.max(np.abs(d_v + e_w - e_in)) / scale
+        assert np.all(d_v <= e_in + 0.01 * scale)
+    assert results['explicit'] > 0.01
+    assert results['semi_implicit'] <= 0.01
 
 
 @settings(max_examples=4, deadline=None, phases=(Phase.explicit, Phase.reuse, Phase.generate))

@@ -155,8 +155,9 @@ def test_adaptive_law_eq_3_9():
     _advance(ctrl, 4.0)
     q, dq = _at_distance(ctrl, 0.07), np.array([0.05, -0.02, 0.1])
     out = ctrl.step(2e-3, q, dq, np.zeros(3))
-    # theta_hat(t + dt) = theta_hat - dt L Y^T s; h = 1, so Y = (Y theta_hat) / theta_hat
-    y_col = out.adaptive_term_nm / MASS
+    # theta_hat(t + dt) = theta_hat - dt L Y^T s; h = 1, so Y = (Y theta_hat) / theta_hat with
+    # the estimate term c used (the updated one under the default semi-implicit step)
+    y_col = out.adaptive_term_nm / out.theta_hat[0]
     expected = MASS - 2e-3 * 0.2 * float(y_col @ out.sliding_joint)
     assert ctrl.theta_hat[0] == pytest.approx(expected, rel=1e-12)
 

@@ -25,6 +25,10 @@ Implementation choices (all documented in doc/arm_controller.md):
   of ch. 3.3.1; a singular configuration gives large but finite torques, clipped by the joint
   torque limits, never NaN.
 - The default ``w`` is the smooth reading of eq. 3.10 (see :func:`regions.weight`).
+- In S-SR the stiffness is capped at ``k_p(a_r) = p`` (``stop_stiffness_form='capped'``,
+  :func:`regions.stop_stiffness`): the premise of eq. 3.38, which eqs. 3.4-3.5 break when the arm
+  lies between ``x_i`` and ``x_des``; with the printed stiffness the 1 kHz loop injected energy
+  there. Identical to the printed law wherever ``||delta x|| >= a_r`` in S-SR.
 """
 
 from __future__ import annotations
@@ -137,6 +141,24 @@ class EngineerSettings:
         weight_form: 'smooth' (default) or 'printed' reading of eq. 3.10.
         difference_step_s: step of the forward difference giving ddq_r.
         interaction_enabled: apply tau_i (eq. 3.19); off only to check eq. 3.27 without it.
+        stop_stiffness_form: 'capped' (default) or 'printed' stiffness in the safety-stop
+            region S-SR (``||Delta x|| > a_r``). 'capped' uses
+            ``k_p(max(||delta x||, a_r)) <= k_p(a_r) = p`` there (:func:`regions.stop_stiffness`),
+            the premise of eq. 3.38 (``k_p(delta x) delta x = 0`` and ``P_t = P_t,sat`` in S-SR,
+            to the quantization p that defines a_r), which eqs. 3.4-3.5 break when the arm lies
+            between ``x_i`` and ``x_des``: then ``delta x`` is short and the printed ``k_p`` up to
+            its peak ``4 k_1 / 27``. Identical to 'printed' wherever ``||delta x|| >= a_r`` in
+            S-SR. 'printed' is kept for comparison only (the 1 kHz loop then injects energy and
+            reaches the torque limit, see doc/arm_controller.md, 'Energy injection in TS-SR').
+        adaptation_step: discretization of the update law (3.9). 'explicit': term c
+            uses ``theta_hat_k``, then ``theta_hat_k+1 = theta_hat_k - dt L Y_k^T s_k``
+            (forward Euler; adds ``dt^2 (Y^T s)^T L (Y^T s) / 2`` to the parameter storage of
+            eq. 3.33 each sample). 'semi_implicit': the same update is applied first and term c
+            uses the updated estimate, which turns that gain into an equal loss (both tend to
+            eq. 3.9 as dt -> 0). ``ArmControlOutput.theta_hat`` is the estimate term c used.
+            'semi_implicit' is the default: it removes the remaining 1 kHz energy-balance
+            failures of fast R-DR sweeps (doc/arm_controller.md); Tests I-III move by < 1e-4
+            relative.
     """
 
     ks_nm_s_per_rad: tuple[float, ...] = (50.0,)
@@ -152,6 +174,8 @@ class EngineerSettings:
     weight_form: str = 'smooth'
     difference_step_s: float = 1e-6
     interaction_enabled: bool = True
+    stop_stiffness_form: str = 'capped'
+    adaptation_step: str = 'semi_implicit'
 
     def __post_init__(self) -> None:
         if not self.ks_nm_s_per_rad or not all(math.isfinite(k) and k > 0.0
@@ -175,6 +199,12 @@ class EngineerSettings:
         if self.weight_form not in ('smooth', 'printed'):
             raise ValueError(f"weight_form must be 'smooth' or 'printed', got "
                              f'{self.weight_form!r}')
+        if self.stop_stiffness_form not in ('capped', 'printed'):
+            raise ValueError(f"stop_stiffness_form must be 'capped' or 'printed', got "
+                             f'{self.stop_stiffness_form!r}')
+        if self.adaptation_step not in ('explicit', 'semi_implicit'):
+            raise ValueError(f"adaptation_step must be 'explicit' or 'semi_implicit', got "
+                             f'{self.adaptation_step!r}')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -233,6 +263,7 @@ class _Reference:
     modifier: np.ndarray
     delta_x: np.ndarray
     k_p: float
+    potential: float
     dq_r: np.ndarray
 
 
@@ -317,8 +348,15 @@ class RegionController:
         a_mat = np.outer(x_v, grad_w)                          # eq. 3.7 (exact for any x_i)
         x_d = self._x_i + w * x_v                              # eq. 3.5
         delta_x = x - x_d                                      # eq. 3.4
-        k_p = regions.stiffness(float(np.linalg.norm(delta_x)), t.k1_n_per_m, t.a_per_m2,
-                                t.a_h_m)                       # eqs. 3.16-3.17
+        dist_dx = float(np.linalg.norm(delta_x))
+        if e.stop_stiffness_form == 'capped' and dist > self.a_r_m:
+            # S-SR: k_p <= k_p(a_r) = p, the premise of eq. 3.38 (stop_stiffness_form)
+            k_p, potential = regions.stop_stiffness(dist_dx, t.k1_n_per_m, t.a_per_m2,
+                                                    t.a_h_m, self.a_r_m)
+        else:
+            k_p = regions.stiffness(dist_dx, t.k1_n_per_m, t.a_per_m2,
+                                    t.a_h_m)                   # eqs. 3.16-3.17
+            potential = regions.pseudo_potential(dist_dx, t.k1_n_per_m, t.a_per_m2, t.a_h_m)
         dx_f = w * dx_des - a_mat @ dx_des
         modifier = np.eye(self.model.n_joints) - jp @ a_mat @ jac   # eq. 3.6
         if np.any(a_mat):
@@ -327,7 +365,8 @@ class RegionController:
             mod_inv = np.eye(self.model.n_joints)
         dq_r = mod_inv @ (jp @ (dx_f - e.alpha * k_p * delta_x))   # eq. 3.8
         return _Reference(x=x, jac=jac, x_des=x_des, dx_des=dx_des, distance=dist, w=w,
-                          modifier=modifier, delta_x=delta_x, k_p=k_p, dq_r=dq_r)
+                          modifier=modifier, delta_x=delta_x, k_p=k_p,
+                          potential=potential, dq_r=dq_r)
 
     def region_of(self, distance_m: float) -> Region:
         """Region of a direct error ``||Delta x||`` with the current radii."""
@@ -372,6 +411,9 @@ class RegionController:
 
         stiff = -ref.modifier.T @ ref.jac.T @ (ref.k_p * ref.delta_x)   # eq. 3.3 term a
         slide = -self._ks * s                                             # term b
+        update = dt_s * self._gain * (y_d.T @ s)                         # eq. 3.9
+        if e.adaptation_step == 'semi_implicit':
+            self.theta_hat = self.theta_hat - update
         adapt = y_d @ self.theta_hat                                      # term c
         tau_m = stiff + slide + adapt
 
@@ -401,13 +443,13 @@ class RegionController:
             x_des_m=ref.x_des, dx_des_m_s=ref.dx_des, weighted_error_m=ref.delta_x,
             stiffness_n_per_m=ref.k_p, weight=ref.w, mu_x=mx, mu_s=ms, gamma_rad=gamma,
             sliding_joint=s, sliding_task=s_x, theta_hat=self.theta_hat.copy(),
-            pseudo_potential_j=regions.pseudo_potential(dist_dx, t.k1_n_per_m, t.a_per_m2,
-                                                        t.a_h_m),
+            pseudo_potential_j=ref.potential,
             dissipation_w=float(s @ (self._ks * s) + e.alpha * ref.k_p ** 2 * dist_dx ** 2),
             interaction_power_w=float(s_x @ net), input_power_w=float(s_x @ f_h),
             saturated=saturated)
 
-        self.theta_hat = self.theta_hat - dt_s * self._gain * (y_d.T @ s)   # eq. 3.9
+        if e.adaptation_step == 'explicit':
+            self.theta_hat = self.theta_hat - update                     # eq. 3.9
         self.time_s += dt_s
         self.trajectory_time_s += dt_s * rate
         self._last_region = region

@@ -111,6 +111,32 @@ def pseudo_potential(distance_m: float, k1_n_per_m: float, a_per_m2: float,
     return k1_n_per_m / (6.0 * a_per_m2) * (1.0 - math.exp(-z)) ** 3
 
 
+def stop_stiffness(distance_m: float, k1_n_per_m: float, a_per_m2: float, a_h_m: float,
+                   a_r_m: float) -> tuple[float, float]:
+    """Stiffness and pseudo-potential of the weighted error in the safety-stop region S-SR.
+
+    Eq. 3.38 assumes ``k_p(delta x) delta x = 0`` and ``P_t = P_t,sat`` in S-SR, i.e. a weighted
+    error ``||delta x|| > a_r`` (beyond a_r, ``k_p <= k_p(a_r) = p``, the quantization step that
+    defines a_r, eq. 3.17). Where eqs. 3.4-3.5 give a shorter ``delta x`` in S-SR (the arm between
+    ``x_i`` and ``x_des``), the stiffness is capped at its value at a_r:
+    ``k_p = k_p(max(||delta x||, a_r))``. Its potential (``grad P = k_p delta x``) is
+    ``P_t(a_r) - k_p(a_r) (a_r^2 - ||delta x||^2) / 2`` below a_r and ``P_t`` above: continuous
+    with a continuous gradient at a_r, and within ``[P_t(a_r) - p a_r^2 / 2, P_t,sat]`` in all
+    of S-SR, so the stiffness term can exchange at most ``p / (2 a) + p a_r^2 / 2`` with the arm
+    there (see doc/arm_controller.md, 'Energy injection in TS-SR').
+
+    Returns:
+        ``(k_p, P)`` in N/m and J; equal to :func:`stiffness` and :func:`pseudo_potential` for
+        ``distance_m >= a_r_m``.
+    """
+    if distance_m >= a_r_m:
+        return (stiffness(distance_m, k1_n_per_m, a_per_m2, a_h_m),
+                pseudo_potential(distance_m, k1_n_per_m, a_per_m2, a_h_m))
+    k_r = stiffness(a_r_m, k1_n_per_m, a_per_m2, a_h_m)
+    return k_r, (pseudo_potential(a_r_m, k1_n_per_m, a_per_m2, a_h_m)
+                 - 0.5 * k_r * (a_r_m * a_r_m - distance_m * distance_m))
+
+
 def region_radii(k1_n_per_m: float, a_per_m2: float, a_h_m: float,
                  p_n_per_m: float) -> tuple[float, float]:
     """``a_i`` and ``a_r`` from eq. 3.17 (ch. 3.3.1).

@@ -56,7 +56,8 @@ CONTROLLER_ID = 'region_passivity'
 _THERAPIST_FIELDS = ('a_h_m', 'k1_n_per_m', 'a_per_m2', 'p_n_per_m', 'beta_rad', 'sigma_rad',
                      'pause_in_stop')
 _ENGINEER_FIELDS = ('ks_nm_s_per_rad', 'alpha', 'adaptation_gain', 'theta_hat0', 'h_t_m',
-                    'w_s_m_s', 'x_i_m', 'torque_limit_nm', 'max_modifier_inverse_gain')
+                    'w_s_m_s', 'x_i_m', 'torque_limit_nm', 'max_modifier_inverse_gain',
+                    'stop_stiffness_form', 'adaptation_step')
 _TUPLE_FIELDS = ('ks_nm_s_per_rad', 'adaptation_gain', 'theta_hat0', 'x_i_m', 'torque_limit_nm')
 
 # arm defaults: the ch. 3.5.2 testbed (2-D, in SI from the cm reading) and ch. 3.5.1 (3-D)
@@ -87,6 +88,8 @@ _TEXT = {
     'x_i_m': 'time-invariant reference x_i, m (engineer)',
     'torque_limit_nm': 'joint torque limits, N m (engineer)',
     'max_modifier_inverse_gain': 'bound on ||Mod^-1|| in TS-SR (engineer)',
+    'stop_stiffness_form': "'capped' (k_p at most p in S-SR, default) or 'printed' (engineer)",
+    'adaptation_step': "update law (3.9) step: 'semi_implicit' (default) or 'explicit' (engineer)",
 }
 
 
