@@ -153,3 +153,22 @@ def test_to_jsonable_strict() -> None:
     out = common.to_jsonable({'a': np.float64(1.5), 'b': math.inf, '_hidden': 1,
                               'c': np.arange(2), 'd': (np.int64(3),)})
     assert out == {'a': 1.5, 'b': None, 'c': [0, 1], 'd': [3]}
+
+
+def test_tuned_grid_runs_both_steps_of_the_procedure(tmp_path, monkeypatch) -> None:
+    """--tuned: K_p, K_d per controller, then K_l tuned on L7 and used in every learning one.
+
+    The K_p / K_d step has its own tests (test_tuning*.py); here it is replaced by fixed values
+    to keep the test short, the learning step runs for real."""
+    from exo_bringup.experiments import torque_grid
+
+    monkeypatch.setattr(torque_grid, 'tune_controller', lambda args: {
+        'low': args[0], 'kp_rad_per_nm': 0.2, 'kd_s': 0.02})
+    data = _run(tmp_path, 'torque-grid', '--tuned')
+    learning = [t for t in data['tuning'] if t.get('step') == 'learning']
+    assert len(learning) == 1 and 'error' not in learning[0], learning
+    kl = learning[0]['learning_gain_rad_per_nm']
+    assert math.isfinite(kl) and kl > 0.0
+    assert data['gains']['pd_dlrn']['learning_gain_rad_per_nm'] == pytest.approx(kl)
+    assert data['gains']['pd']['kp_rad_per_nm'] == pytest.approx(0.2)
+    assert 'learning_gain_rad_per_nm' not in data['gains']['pd']

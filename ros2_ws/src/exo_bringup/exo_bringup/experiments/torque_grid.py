@@ -86,6 +86,24 @@ def tune_controller(args: tuple[str, str, str, int, int]) -> dict[str, Any]:
                if k in ('zn_kp_rad_per_nm', 'zn_kd_s', 'rms_error_nm')}}
 
 
+#: strides per learning-gain trial (from an empty learned trajectory), as `./exo tune --low lrn`
+LEARNING_TUNE_STRIDES = 60
+
+
+def tune_learning(plant: str, seeds: list[int], strides: int) -> dict[str, Any]:
+    """The learning-gain step of ch. 4.2.5: K_l tuned on L7 (TIME) so that the stride error
+    reaches steady state in about 10 strides, then used in L7-L9 ("The same gains were used for
+    iterative learning elements in controllers L7 - L9")."""
+    from exo_bringup.tune import run_learning_tuning
+    from exo_low_level.core.tuning import TuningError
+    try:
+        block = run_learning_tuning('lrn', 'time', strides, seeds, plant, {})
+    except TuningError as exc:
+        return {'low': 'lrn', 'step': 'learning', 'error': str(exc)}
+    return {'low': 'lrn', 'step': 'learning',
+            **{k: v for k, v in block.items() if not isinstance(v, (list, dict))}}
+
+
 def tunable(low: str) -> bool:
     names = {name for name, *_ in param_specs(low)}
     return {'kp_rad_per_nm', 'kd_s'} <= names
@@ -289,6 +307,15 @@ def run(ns: Any) -> dict[str, Any]:
         for t in tuning:
             if 'error' not in t:
                 gains[t['low']] = {'kp_rad_per_nm': t['kp_rad_per_nm'], 'kd_s': t['kd_s']}
+        if any(lo in LEARNING for lo in lows):
+            from exo_bringup.tune import learning_gain_name
+            learning = tune_learning(ns.plant, seeds, 6 if ns.quick else LEARNING_TUNE_STRIDES)
+            tuning.append(learning)
+            if 'error' not in learning:
+                for lo in LEARNING:
+                    name = learning_gain_name(lo)
+                    if lo in lows and name is not None:
+                        gains.setdefault(lo, {})[name] = learning['learning_gain_rad_per_nm']
     specs = build_specs(highs, lows, seeds, ns.plant, warmup, strides, gains)
     results = common.run_parallel(common.run_condition, specs, ns.jobs, 'torque-grid')
     summary = summarize(results, highs, lows)
