@@ -55,7 +55,21 @@ def parser() -> ArgumentParser:
     p.add_argument('--tuned', action='store_true',
                    help='torque-grid: tune K_p, K_d per controller by the ch. 4.2.5 procedure')
     p.add_argument('--json', action='store_true', help='print the results JSON on stdout')
+    g = p.add_argument_group('ilc-gain only (defaults: the printed eq. 5.6 and the full design)')
+    g.add_argument('--learning-filter-hz', type=float, default=None, metavar='F',
+                   help='zero-phase low-pass (Q filter) cut-off of the learned trajectory, Hz '
+                        '(not in eq. 5.6; default off)')
+    g.add_argument('--lookahead-s', type=float, default=None, metavar='D',
+                   help='look-ahead D of eq. 4.23, s (not in eq. 5.6; default 0; Table 4.4: '
+                        '0.022)')
+    g.add_argument('--k-des', nargs='+', default=None, metavar='ID',
+                   help='subset of the desired stiffnesses D1 D2 D3 (default all)')
+    g.add_argument('--springs', nargs='+', default=None, metavar='ID',
+                   help='subset of the springs S1 S3 S6 (default all)')
     return p
+
+
+ILC_ONLY = ('learning_filter_hz', 'lookahead_s', 'k_des', 'springs')
 
 
 def main(argv: list[str]) -> int:
@@ -68,6 +82,9 @@ def main(argv: list[str]) -> int:
             parser().error(f'--{name} must be >= {2 if name == "strides" else 0}, got {value}')
     if ns.jobs < 1:
         parser().error(f'--jobs must be >= 1, got {ns.jobs}')
+    for name in ILC_ONLY:
+        if getattr(ns, name) is not None and ns.name != 'ilc-gain':
+            parser().error(f'--{name.replace("_", "-")} is an ilc-gain option')
     module = _module(ns.name)
     t0 = time.monotonic()
     try:

@@ -23,6 +23,12 @@ The four error indices of ch. 5.2.5, each over the analysed strides:
 For every (K_des, spring) the indices are fitted by a second-order polynomial in
 ``ln(K_l / K_l,opt)`` and the minimum gives the fitted optimum ratio (ch. 5.3: 0.9929 +- 0.3846 for
 the normalized absolute error).
+
+Options beyond the printed eq. 5.6 (both off by default, recorded in the JSON as
+``learning_filter_hz`` and ``lookahead_s``): ``--lookahead-s D`` (the look-ahead of eq. 4.23, which
+ch. 4's L7 has and eq. 5.6 does not) and ``--learning-filter-hz F`` (a zero-phase low-pass Q
+filter of the learned trajectory between strides); ``--k-des`` and ``--springs`` run a subset of
+the design. See ``exo_low_level/doc/lrn_only_filter.md``.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ import scipy.signal as sps
 from exo_bringup import stats
 from exo_bringup.experiments import common
 from exo_low_level.core.gains import optimal_learning_gain_from_ankle_stiffness
+from exo_low_level.core.registry import make_controller
 
 #: Table 5.1 desired stiffness, N m/deg -> scale of the unit linear curve (Table 6.1, 5 N m/deg)
 K_DES_NM_PER_DEG = {'D1': 2.0, 'D2': 5.0, 'D3': 8.5}
@@ -115,8 +122,44 @@ def ilc_condition(spec: dict[str, Any]) -> dict[str, Any]:
     return r
 
 
+def low_level_extras(learning_filter_hz: float | None = None,
+                     lookahead_s: float | None = None) -> dict[str, float]:
+    """``lrn_only`` overrides for the options beyond eq. 5.6 (empty: the printed eq. 5.6)."""
+    extra: dict[str, float] = {}
+    if learning_filter_hz is not None:
+        if not (math.isfinite(learning_filter_hz) and learning_filter_hz >= 0.0):
+            raise ValueError(f'--learning-filter-hz must be >= 0, got {learning_filter_hz!r}')
+        extra['q_cutoff_hz'] = float(learning_filter_hz)
+    if lookahead_s is not None:
+        if not (math.isfinite(lookahead_s) and lookahead_s >= 0.0):
+            raise ValueError(f'--lookahead-s must be >= 0, got {lookahead_s!r}')
+        extra['lookahead_s'] = float(lookahead_s)
+    return extra
+
+
+def variant_label(extra: dict[str, float]) -> str:
+    """Short description of the low-level variant for titles and headlines."""
+    parts = []
+    if extra.get('lookahead_s', 0.0) > 0.0:
+        parts.append(f"D = {extra['lookahead_s'] * 1e3:g} ms")
+    if extra.get('q_cutoff_hz', 0.0) > 0.0:
+        parts.append(f"Q {extra['q_cutoff_hz']:g} Hz")
+    return 'LRN only (eq. 5.6)' + (f" + {', '.join(parts)}" if parts else '')
+
+
+def _subset(chosen: list[str] | None, allowed: tuple[str, ...], option: str) -> tuple[str, ...]:
+    """The chosen ids in design order (empty if none were chosen)."""
+    if not chosen:
+        return ()
+    bad = [c for c in chosen if c not in allowed]
+    if bad:
+        raise ValueError(f'{option} must be among {", ".join(allowed)}, got {", ".join(bad)}')
+    return tuple(c for c in allowed if c in chosen)
+
+
 def build_specs(k_des: tuple[str, ...], springs: tuple[str, ...], ratios: np.ndarray,
                 seeds: list[int], plant: str, warmup: int, strides: int,
+                low_extra: dict[str, float] | None = None,
                 ) -> tuple[list[dict[str, Any]], dict[str, dict[str, float]]]:
     stiff = {}
     specs = []
@@ -136,7 +179,8 @@ def build_specs(k_des: tuple[str, ...], springs: tuple[str, ...], ratios: np.nda
                         'high': 'linear',
                         'high_set': {'scale': K_DES_NM_PER_DEG[d] / UNIT_K_DES_NM_PER_DEG},
                         'low': 'lrn_only',
-                        'low_set': {'learning_gain_rad_per_nm': float(ratio * k_opt)},
+                        'low_set': {'learning_gain_rad_per_nm': float(ratio * k_opt),
+                                    **(low_extra or {})},
                         'warmup': warmup, 'strides': strides, 'rate_hz': 500.0,
                         'max_torque_nm': 100.0, 'extras': ['ankle']})
     return specs, stiff
@@ -217,17 +261,26 @@ def run(ns: Any) -> dict[str, Any]:
         strides = QUICK['strides'] if strides is None else strides
     warmup = 20 if warmup is None else warmup
     strides = 100 if strides is None else strides
+    k_des = _subset(getattr(ns, 'k_des', None), tuple(K_DES_NM_PER_DEG), '--k-des') or k_des
+    springs = _subset(getattr(ns, 'springs', None), SPRINGS, '--springs') or springs
+    extra = low_level_extras(getattr(ns, 'learning_filter_hz', None),
+                             getattr(ns, 'lookahead_s', None))
+    make_controller('lrn_only', 1.0 / 500.0, **extra)   # refuse a bad value before any run
     seeds = list(ns.seeds) if ns.seeds else [1]
     t0 = time.monotonic()
     ratios = gain_ratios(n_gains)
-    specs, stiff = build_specs(k_des, springs, ratios, seeds, ns.plant, warmup, strides)
+    specs, stiff = build_specs(k_des, springs, ratios, seeds, ns.plant, warmup, strides, extra)
     results = common.run_parallel(ilc_condition, specs, ns.jobs, 'ilc-gain')
     summary = summarize(results, k_des, springs)
     figure = 'fig_5_6_error_vs_gain.png'
+    label = variant_label(extra)
     plot(summary, ns.folder.path(figure),
-         f'{ns.plant} plant, LRN only (eq. 5.6), {strides} strides after {warmup} warm-up')
+         f'{ns.plant} plant, {label}, {strides} strides after {warmup} warm-up')
     return {'experiment': 'ilc-gain', 'plant': ns.plant, 'seeds': seeds, 'warmup': warmup,
             'strides': strides, 'quick': bool(ns.quick),
+            'low_level': 'lrn_only', 'low_level_variant': label,
+            'learning_filter_hz': extra.get('q_cutoff_hz', 0.0),
+            'lookahead_s': extra.get('lookahead_s', 0.0),
             'k_des_nm_per_deg': {d: K_DES_NM_PER_DEG[d] for d in k_des},
             'springs': stiff, 'gain_ratios': ratios,
             'conditions': [{**{k: v for k, v in r.items() if k != 'key'}, 'k_des': r['key'][0],
@@ -238,8 +291,9 @@ def run(ns: Any) -> dict[str, Any]:
 
 
 def headline(result: dict[str, Any]) -> str:
-    lines = [f"ilc-gain on the {result['plant']} plant ({result['strides']} strides after "
-             f"{result['warmup']} warm-up): fitted optimum K_l / K_l,opt per index "
+    variant = result.get('low_level_variant', 'LRN only (eq. 5.6)')
+    lines = [f"ilc-gain on the {result['plant']} plant, {variant} ({result['strides']} strides "
+             f"after {result['warmup']} warm-up): fitted optimum K_l / K_l,opt per index "
              f"(thesis, normalized absolute: 0.99 +- 0.38)"]
     for idx, s in result['summary'].items():
         lines.append(f"  {idx:<20} {s['optimum_ratio_mean']:.2f} +- {s['optimum_ratio_sd']:.2f}"

@@ -392,12 +392,27 @@ class LrnVelocityParams:
 @dataclasses.dataclass(frozen=True)
 class LrnOnlyParams:
     """Eq. 5.6: pure learning of the pulley position, no beta, mu or look-ahead (ch. 5 sweeps
-    K_l; the default is Table 4.4's K_I, see :func:`exo_low_level.core.gains` for K_l,opt)."""
+    K_l; the default is Table 4.4's K_I, see :func:`exo_low_level.core.gains` for K_l,opt).
+
+    Two optional extensions that eq. 5.6 does not print (ch. 5 is silent on any filtering of the
+    implementation) and whose defaults keep eq. 5.6 exactly (doc/lrn_only_filter.md):
+
+    - ``lookahead_s``: the look-ahead D of eq. 4.23 (ch. 4's L7, of which eq. 5.6 is eq. 4.22
+      with D = 0; Table 4.4 tuned D = 0.022 s on the same testbed); default 0;
+    - ``q_cutoff_hz``: a zero-phase low-pass (ILC "Q filter") of the learned trajectory between
+      strides, :class:`exo_low_level.core.learning.StrideLearner`; default 0 = off.
+    """
 
     learning_gain_rad_per_nm: float = _param(0.0077, 0.0, 1.0, _KL_DOC)
     buffer_s: float = _param(2.0, 0.05, 10.0, _BUF_DOC)
     ripple_limit_rad: float = _param(0.05, 1e-6, 100.0, _RIPPLE_DOC + ', rad')
     ripple_cutoff_hz: float = _param(50.0, 0.1, 1000.0, _CUT_DOC)
+    lookahead_s: float = _param(
+        0.0, 0.0, 1.0, 'look-ahead D, s, rounded to loop samples (eq. 4.23; not in eq. 5.6: 0; '
+        'Table 4.4 L7: 0.022 s)')
+    q_cutoff_hz: float = _param(
+        0.0, 0.0, 200.0, 'zero-phase low-pass (Q filter) cut-off of the learned trajectory, '
+        'applied between strides, Hz; 0 = off (eq. 5.6); below the loop Nyquist rate')
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -410,7 +425,7 @@ def samples_of(duration_s: float, dt_s: float) -> int:
 
 def _make_learner(dt_s: float, gain: float, beta: float, mu: float, lookahead_s: float,
                   buffer_s: float, extend: str, ripple_limit: float,
-                  ripple_cutoff_hz: float) -> StrideLearner:
+                  ripple_cutoff_hz: float, q_cutoff_hz: float = 0.0) -> StrideLearner:
     if not (math.isfinite(dt_s) and dt_s > 0.0):
         raise ValueError(f'dt_s must be finite and > 0, got {dt_s!r}')
     capacity = max(1, math.ceil(buffer_s / dt_s - 1e-9))
@@ -419,7 +434,7 @@ def _make_learner(dt_s: float, gain: float, beta: float, mu: float, lookahead_s:
         raise ValueError(f'lookahead_s = {lookahead_s!r} ({d} samples) is beyond the stride '
                          f'buffer buffer_s = {buffer_s!r} ({capacity} samples)')
     return StrideLearner(gain, beta, mu, d, capacity, dt_s, extend, ripple_limit,
-                         ripple_cutoff_hz)
+                         ripple_cutoff_hz, q_cutoff_hz)
 
 
 class _LearningController(TorqueController):
@@ -571,20 +586,26 @@ class LearningOnly(_LearningController):
     """Eq. 5.6: ``theta_des(i, n + 1) = theta_des(i, n) - K_l e(i, n)``,
     ``delta = theta_des(i, n) - theta_p`` (beta = mu = 1, no look-ahead; last value held).
 
-    ``learned_rad`` reports ``theta_des(i) - theta_p``.
+    With the optional, default-off extensions of :class:`LrnOnlyParams`:
+    ``theta_des(., n + 1) = Q[theta_des(., n) - K_l e(., n)]`` (zero-phase low-pass Q, cut-off
+    ``q_cutoff_hz``) and ``delta = theta_des(i + D, n) - theta_p`` (eq. 4.23, D =
+    ``lookahead_s``).
+
+    ``learned_rad`` reports ``theta_des(i + D) - theta_p``.
     """
 
     controller_id = 'lrn_only'
 
     def __init__(self, params: LrnOnlyParams, dt_s: float) -> None:
         self.params = params
-        self.learner = _make_learner(dt_s, params.learning_gain_rad_per_nm, 1.0, 1.0, 0.0,
-                                     params.buffer_s, 'hold', params.ripple_limit_rad,
-                                     params.ripple_cutoff_hz)
+        self.learner = _make_learner(dt_s, params.learning_gain_rad_per_nm, 1.0, 1.0,
+                                     params.lookahead_s, params.buffer_s, 'hold',
+                                     params.ripple_limit_rad, params.ripple_cutoff_hz,
+                                     params.q_cutoff_hz)
         self._init_stride()
 
     def step(self, dt_s: float, sample: LowLevelSample) -> ControlTerms:
         self._sync(sample)
-        learned = self.learner.value(sample.sample_index)
+        learned = self.learner.lookahead(sample.sample_index)
         self._record(sample)
         return ControlTerms(learned_rad=learned - sample.pulley_angle_rad)

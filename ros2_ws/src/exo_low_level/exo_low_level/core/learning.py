@@ -27,7 +27,25 @@ Choices the thesis leaves open (see doc/controllers.md):
   compared with ``ripple_limit``; beyond it (or if any value is non-finite) the trajectory and the
   filtered errors are reset to zero, ``diverged_count`` is incremented and ``diverged`` latches
   until :meth:`StrideLearner.reset` (the torque_loop node turns it into
-  FAULT_LEARNING_DIVERGED).
+  FAULT_LEARNING_DIVERGED);
+- optional Q filter (``q_cutoff_hz > 0``; off by default, and none of eqs. 4.24, 5.6 or 7.1 has
+  one): after each update, before the divergence check, the commanded part of the learned
+  trajectory, ``x(D .. learned_length - 1)``, is replaced by its zero-phase low-pass, a
+  Butterworth of order :data:`Q_FILTER_ORDER` run forward and backward
+  (:func:`zero_phase_lowpass`), i.e. the standard robust ILC law
+  ``x(n + 1) = Q [beta x(n) - K_l e_flt(n)]``. Zero phase is possible because the update happens
+  between strides on the stored array. Its magnitude is
+  ``1 / (1 + (tan(pi f dt) / tan(pi f_c dt))**(2 order))`` (bilinear Butterworth, squared by the
+  two passes: 0.5 at the cut-off, unity at DC, ``~(f_c / f)**4`` above), so it keeps what the
+  loop can learn below f_c and removes what the loop's delay and lag make it amplify above.
+  The array is extended at both ends by its end values (what ``extend='hold'`` reads past the
+  end) for 3 cut-off periods; an odd (point-symmetric) extension, scipy's default, passes the
+  end value with unit gain, so an end error that the filtered trajectory cannot remove is
+  integrated without bound (seen on a delayed linear plant, test_lrn_only_filter.py).
+  ``x(0 .. D - 1)`` are never commanded (eq. 4.23 reads ``x(i + D)``) yet keep integrating the
+  errors of the first D samples after heel strike, which no learned command can reach; with the
+  filter they are set to ``x(D)`` after each update so that this drift cannot leak into the
+  commanded part through the filter (without the filter they are left as the equations give).
 """
 
 from __future__ import annotations
@@ -35,11 +53,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.signal as sps
 
 #: Fault bit for a learned trajectory reset after ripple growth (exo_msgs/FaultStatus).
 FAULT_LEARNING_DIVERGED = 512
 
 EXTEND_MODES = ('hold', 'zero')
+
+#: Butterworth order of the optional Q filter; run forward and backward (zero phase), so the
+#: magnitude falls like an order-4 filter (24 dB per octave above the cut-off)
+Q_FILTER_ORDER = 2
+#: edge extension of the Q filter, in periods of its cut-off (its impulse response has decayed)
+Q_PAD_PERIODS = 3.0
 
 
 class StrideLearner:
@@ -56,11 +81,13 @@ class StrideLearner:
         ripple_limit: RMS above ``ripple_cutoff_hz`` (units of the learned quantity) that counts
             as divergence.
         ripple_cutoff_hz: lower edge of the ripple band.
+        q_cutoff_hz: cut-off of the optional zero-phase Q filter of the learned trajectory, Hz;
+            0 (default) = no filter; otherwise in (0, Nyquist = 0.5 / dt_s).
     """
 
     def __init__(self, gain: float, beta: float, mu: float, lookahead_samples: int,
                  capacity: int, dt_s: float, extend: str = 'hold', ripple_limit: float = math.inf,
-                 ripple_cutoff_hz: float = 50.0) -> None:
+                 ripple_cutoff_hz: float = 50.0, q_cutoff_hz: float = 0.0) -> None:
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise ValueError(f'dt_s must be finite and > 0, got {dt_s!r}')
         if capacity < 1:
@@ -77,6 +104,9 @@ class StrideLearner:
             raise ValueError(f'extend must be one of {EXTEND_MODES}, got {extend!r}')
         if not ripple_limit > 0.0:
             raise ValueError(f'ripple_limit must be > 0, got {ripple_limit!r}')
+        self.q_cutoff_hz = float(q_cutoff_hz)
+        self._q_sos = q_filter_sos(self.q_cutoff_hz, dt_s)
+        self._q_pad = q_filter_pad_samples(self.q_cutoff_hz, dt_s) if self._q_sos is not None else 0
         self.gain = gain
         self.beta = beta
         self.mu = mu
@@ -139,6 +169,11 @@ class StrideLearner:
                                   + self.mu * self._errors[m])
         self.values[m] = self.beta * self.values[m] - self.gain * self.filtered_error[m]
         self.learned_length = max(self.learned_length, self._max_seen + 1)
+        d = self.lookahead_samples
+        if self._q_sos is not None and self.learned_length - d >= 2:
+            n = self.learned_length
+            self.values[d:n] = _sosfiltfilt(self._q_sos, self.values[d:n], self._q_pad)
+            self.values[:d] = self.values[d]
         self._seen[:] = False
         self._max_seen = -1
         self.strides_learned += 1
@@ -150,6 +185,45 @@ class StrideLearner:
             self.diverged_count += 1
             return True
         return False
+
+
+def q_filter_sos(cutoff_hz: float, dt_s: float) -> np.ndarray | None:
+    """Second-order sections of the Q filter's Butterworth (None for ``cutoff_hz == 0``).
+
+    Raises:
+        ValueError: ``cutoff_hz`` negative, non-finite or not below the Nyquist rate 0.5 / dt_s.
+    """
+    if not (math.isfinite(dt_s) and dt_s > 0.0):
+        raise ValueError(f'dt_s must be finite and > 0, got {dt_s!r}')
+    nyquist_hz = 0.5 / dt_s
+    if not (math.isfinite(cutoff_hz) and 0.0 <= cutoff_hz < nyquist_hz):
+        raise ValueError(f'Q filter cut-off must be 0 (off) or in (0, {nyquist_hz:g}) Hz (below '
+                         f'the Nyquist rate at dt_s = {dt_s!r}), got {cutoff_hz!r}')
+    if cutoff_hz == 0.0:
+        return None
+    return sps.butter(Q_FILTER_ORDER, cutoff_hz, btype='lowpass', output='sos', fs=1.0 / dt_s)
+
+
+def q_filter_pad_samples(cutoff_hz: float, dt_s: float) -> int:
+    """Samples of edge extension on each side: :data:`Q_PAD_PERIODS` periods of the cut-off."""
+    return max(1, math.ceil(Q_PAD_PERIODS / (cutoff_hz * dt_s)))
+
+
+def _sosfiltfilt(sos: np.ndarray, x: np.ndarray, pad: int) -> np.ndarray:
+    xp = np.pad(x, pad, mode='edge')
+    return sps.sosfiltfilt(sos, xp, padlen=0)[pad:pad + x.size]
+
+
+def zero_phase_lowpass(x: np.ndarray, dt_s: float, cutoff_hz: float) -> np.ndarray:
+    """The Q filter applied to an array: Butterworth of order :data:`Q_FILTER_ORDER` (cut-off
+    ``cutoff_hz``) run forward and backward over the array extended at both ends by its end
+    values (:func:`q_filter_pad_samples` samples each side; the filter starts in steady state),
+    so a constant is kept exactly. ``cutoff_hz == 0`` returns a copy."""
+    x = np.array(x, float)
+    sos = q_filter_sos(cutoff_hz, dt_s)
+    if sos is None or x.size < 2:
+        return x
+    return _sosfiltfilt(sos, x, q_filter_pad_samples(cutoff_hz, dt_s))
 
 
 def ripple_rms(x: np.ndarray, dt_s: float, cutoff_hz: float) -> float:
