@@ -52,6 +52,9 @@ from exo_msgs.msg import AnkleSensors, FaultStatus, HipSensors, KneeAnkleSensors
 from exo_msgs.msg import GaitPhase as GaitPhaseMsg
 
 CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
+# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class TorqueProfileNode(Node):
@@ -99,8 +102,8 @@ class TorqueProfileNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._setpoint_pub = self.create_publisher(TorqueSetpoint, '/exo/torque_setpoint',
-                                                   CONTROL_QOS)
-        self._phase_pub = self.create_publisher(GaitPhaseMsg, '/exo/gait_phase', CONTROL_QOS)
+                                                   STREAM_QOS)
+        self._phase_pub = self.create_publisher(GaitPhaseMsg, '/exo/gait_phase', STREAM_QOS)
         self._fault_pub = self.create_publisher(FaultStatus, '/exo/high_level/faults', 10)
         if self.kind == 'ankle':
             self.create_subscription(AnkleSensors, '/exo/sensors', self._on_sensors, CONTROL_QOS)

@@ -51,6 +51,9 @@ from exo_low_level.nodes.runtime import FaultLatch, run_node
 from exo_msgs.msg import ArmCommand, ArmState, FaultStatus, HumanForce
 
 CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
+# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 CONTROLLER_ID = 'region_passivity'
 
 _THERAPIST_FIELDS = ('a_h_m', 'k1_n_per_m', 'a_per_m2', 'p_n_per_m', 'beta_rad', 'sigma_rad',
@@ -135,8 +138,8 @@ class ArmControllerNode(FaultLatch, Node):
         self.core = RegionController(NOMINAL_MODELS[arm](), trajectory, self._params({}))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._cmd_pub = self.create_publisher(ArmCommand, '/arm/command', CONTROL_QOS)
-        self._state_pub = self.create_publisher(ArmState, '/arm/controller_state', CONTROL_QOS)
+        self._cmd_pub = self.create_publisher(ArmCommand, '/arm/command', STREAM_QOS)
+        self._state_pub = self.create_publisher(ArmState, '/arm/controller_state', STREAM_QOS)
         self._fault_pub = self.create_publisher(FaultStatus, '/arm/controller/faults', 10)
         self.create_subscription(ArmState, '/arm/state', self._on_state, CONTROL_QOS)
         self.create_subscription(HumanForce, '/arm/human_force', self._on_force, CONTROL_QOS)

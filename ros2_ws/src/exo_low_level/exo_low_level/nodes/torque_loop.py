@@ -48,6 +48,9 @@ from exo_low_level.nodes.runtime import FaultLatch, run_node
 from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand, StrideSummary, TorqueSetpoint
 
 CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
+# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 # (name, default, min, max, description) of the loop parameters
 _LOOP_PARAMS = (
@@ -98,9 +101,9 @@ class TorqueLoopNode(FaultLatch, Node):
         self.core = TorqueLoop(self._loop_params({}), self._build(cid, {}))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._cmd_pub = self.create_publisher(MotorCommand, '/exo/motor_command', CONTROL_QOS)
+        self._cmd_pub = self.create_publisher(MotorCommand, '/exo/motor_command', STREAM_QOS)
         self._stride_pub = self.create_publisher(StrideSummary, '/exo/stride_summary',
-                                                 CONTROL_QOS)
+                                                 STREAM_QOS)
         self._fault_pub = self.create_publisher(FaultStatus, '/exo/low_level/faults', 10)
         self.create_subscription(AnkleSensors, '/exo/sensors', self._on_sensors, CONTROL_QOS)
         self.create_subscription(TorqueSetpoint, '/exo/torque_setpoint', self._on_setpoint,

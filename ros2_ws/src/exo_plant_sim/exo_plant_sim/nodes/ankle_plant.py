@@ -48,6 +48,9 @@ from exo_plant_sim.core.simple_plant import SimpleAnklePlant, SimplePlantParams
 from exo_plant_sim.nodes.runtime import FaultLatch, run_node
 
 CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
+# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 # (name, default, min, max, description) of the simple plant's physical constants
 _PLANT_PARAMS = (
@@ -155,12 +158,12 @@ class AnklePlantNode(FaultLatch, Node):
                                       np.random.default_rng(self.seed))
         self.device = device
 
-        self._sensor_pub = self.create_publisher(AnkleSensors, '/exo/sensors', CONTROL_QOS)
+        self._sensor_pub = self.create_publisher(AnkleSensors, '/exo/sensors', STREAM_QOS)
         self._truth_pub = (self.create_publisher(PlantGroundTruth, '/exo/ground_truth',
-                                                 CONTROL_QOS)
+                                                 STREAM_QOS)
                            if self.publish_ground_truth else None)
         self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', 10)
-        self._clock_pub = (self.create_publisher(Clock, '/clock', CONTROL_QOS)
+        self._clock_pub = (self.create_publisher(Clock, '/clock', STREAM_QOS)
                            if self.mode == 'lockstep' else None)
         self.create_subscription(MotorCommand, '/exo/motor_command', self._on_command, CONTROL_QOS)
 

@@ -36,6 +36,9 @@ from exo_plant_sim.arm.plant import ArmPlant, ArmPlantParams, ArmSample
 from exo_plant_sim.nodes.runtime import FaultLatch, run_node
 
 CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
+# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 # planar: x = [0.4 0.31] m, 1 cm off the ch. 3.5.2 path start; rrr: the ch. 3.5.1 q0
 _DEFAULT_Q0 = {'planar': [-0.10342728, 1.52547469], 'rrr': [2.3, 2.7, 1.2]}
@@ -125,10 +128,10 @@ class ArmPlantNode(FaultLatch, Node):
         self.human = self._make_human(gp('human').value, list(gp('human_force_n').value),
                                       model.n_task, rng)
 
-        self._state_pub = self.create_publisher(ArmState, '/arm/state', CONTROL_QOS)
-        self._force_pub = self.create_publisher(HumanForce, '/arm/human_force', CONTROL_QOS)
+        self._state_pub = self.create_publisher(ArmState, '/arm/state', STREAM_QOS)
+        self._force_pub = self.create_publisher(HumanForce, '/arm/human_force', STREAM_QOS)
         self._fault_pub = self.create_publisher(FaultStatus, '/arm/plant/faults', 10)
-        self._clock_pub = (self.create_publisher(Clock, '/clock', CONTROL_QOS)
+        self._clock_pub = (self.create_publisher(Clock, '/clock', STREAM_QOS)
                            if self.mode == 'lockstep' else None)
         self.create_subscription(ArmCommand, '/arm/command', self._on_command, CONTROL_QOS)
 

@@ -36,7 +36,7 @@ from exo_plant_sim.drivers.canopen_drive import CanopenAnkleDrive, CanopenDriveP
 from exo_plant_sim.drivers.cia402 import DriveUnits
 from exo_plant_sim.drivers.io_node import IoScaling
 from exo_plant_sim.drivers.sim_slaves import DRIVE_EDS, IO_EDS, SimulatedRig
-from exo_plant_sim.nodes.ankle_plant import CONTROL_QOS
+from exo_plant_sim.nodes.ankle_plant import CONTROL_QOS, STREAM_QOS
 
 _D = CanopenDriveParams()
 _U = DriveUnits()
@@ -130,7 +130,7 @@ class CanopenDriveNode(Node):
             device = CanopenAnkleDrive(params)
         self.device = device
 
-        self._sensor_pub = self.create_publisher(AnkleSensors, '/exo/sensors', CONTROL_QOS)
+        self._sensor_pub = self.create_publisher(AnkleSensors, '/exo/sensors', STREAM_QOS)
         self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', 10)
         self.create_subscription(MotorCommand, '/exo/motor_command', self._on_command, CONTROL_QOS)
         self.create_service(Trigger, '~/reset_faults', self._on_reset)

@@ -43,6 +43,9 @@ from exo_plant_sim.nodes.ankle_plant import stamp_of
 from exo_plant_sim.nodes.runtime import FaultLatch, run_node
 
 CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
+# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class _LegPlantNode(FaultLatch, Node):
@@ -89,9 +92,9 @@ class _LegPlantNode(FaultLatch, Node):
         self.rig = self._make_rig(np.random.default_rng(self.seed))
 
         self._sensor_pub = self.create_publisher(self._sensor_type(), self.sensor_topic,
-                                                 CONTROL_QOS)
+                                                 STREAM_QOS)
         self._fault_pub = self.create_publisher(FaultStatus, '/exo/leg/faults', 10)
-        self._clock_pub = (self.create_publisher(Clock, '/clock', CONTROL_QOS)
+        self._clock_pub = (self.create_publisher(Clock, '/clock', STREAM_QOS)
                            if self.mode == 'lockstep' else None)
         self.create_subscription(TorqueSetpoint, '/exo/torque_setpoint', self._on_setpoint,
                                  CONTROL_QOS)
