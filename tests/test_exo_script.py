@@ -38,6 +38,17 @@ def test_env_runs_command_in_workspace_without_rebuilding() -> None:
     assert 'colcon build' not in res.stderr  # nothing changed: no rebuild
 
 
+def test_commands_run_in_the_callers_directory(tmp_path: pathlib.Path) -> None:
+    """A relative BAG or --out is the caller's; default outputs go under the repository's bags/."""
+    code = ('import os; from exo_bringup.paths import bags_dir; '
+            'print(os.getcwd()); print(bags_dir("demo"))')
+    res = run('env', '--', 'python', '-c', code, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    cwd, bags = res.stdout.split()
+    assert pathlib.Path(cwd).resolve() == tmp_path.resolve()
+    assert pathlib.Path(bags) == ROOT / 'bags' / 'demo'
+
+
 def test_env_without_command_is_usage_error() -> None:
     assert run('env', '--').returncode == 2
 

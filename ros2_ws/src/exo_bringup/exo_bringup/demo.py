@@ -24,6 +24,7 @@ from typing import Any
 from exo_bringup import analysis, bagio
 from exo_bringup.cliutil import ArgumentParser
 from exo_bringup.graph import GraphError, GraphRunner, load_config
+from exo_bringup.paths import bags_dir
 
 DEFAULT_CONFIG = 'ankle_demo.yaml'
 
@@ -184,7 +185,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument('--config', default=DEFAULT_CONFIG, help='graph configuration YAML')
     parser.add_argument('--no-progress', action='store_true')
     ns = parser.parse_args(argv)
-    out = ns.out or pathlib.Path('bags', 'demo',
+    out = ns.out or bags_dir('demo',
                                  datetime.datetime.now(datetime.UTC).strftime('%Y%m%dT%H%M%SZ'))
     try:
         summary = run_demo(ns.strides, out, ns.seed, ns.storage, ns.config,

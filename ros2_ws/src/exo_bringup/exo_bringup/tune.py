@@ -30,6 +30,7 @@ import numpy as np
 
 from exo_bringup.cliutil import ArgumentParser
 from exo_bringup.offline import run_offline
+from exo_bringup.paths import bags_dir
 from exo_bringup.plants import PLANT_MODELS, make_ankle_plant
 from exo_high_level.core.gait_phase import GaitPhase, GaitPhaseParams
 from exo_high_level.core.profile import TorqueProfile
@@ -239,7 +240,7 @@ def main(argv: list[str]) -> int:
                         help='learning step: walks averaged per trial (default: --seed)')
     parser.add_argument('--skip-pd', action='store_true',
                         help='learning controllers: keep the Table 4.4 K_p, K_d (no PD step)')
-    parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('bags', 'tune'))
+    parser.add_argument('--out', type=pathlib.Path, default=bags_dir('tune'))
     parser.add_argument('--json', action='store_true')
     ns = parser.parse_args(argv)
     if ns.low not in CONTROLLER_IDS:

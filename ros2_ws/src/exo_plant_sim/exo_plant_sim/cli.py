@@ -75,7 +75,7 @@ def _passive_walk(args: argparse.Namespace) -> int:
     out = summary(result)
     out['seed'] = args.seed
     if not args.no_figure:
-        path = args.out or os.path.join('bags', 'plant')
+        path = args.out or os.path.join(os.environ.get('EXO_ROOT', ''), 'bags', 'plant')
         if not path.endswith('.png'):
             path = os.path.join(path, f'passive_walk_{args.spring}.png')
         os.makedirs(os.path.dirname(path) or '.', exist_ok=True)

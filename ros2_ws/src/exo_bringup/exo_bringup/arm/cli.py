@@ -19,6 +19,7 @@ import pathlib
 import sys
 from collections.abc import Sequence
 
+from exo_bringup.paths import bags_dir
 from exo_low_level.arm.regions import region_radii
 
 
@@ -65,8 +66,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--scenario', required=True,
                         choices=('sim3d', 'test1', 'test2', 'test3'))
     parser.add_argument('--json', action='store_true', help='print the metrics as JSON')
-    parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('arm_results'),
-                        help='directory for the figure and metrics (default arm_results)')
+    parser.add_argument('--out', type=pathlib.Path, default=bags_dir('arm'),
+                        help='directory for the figure and metrics (default bags/arm)')
     parser.add_argument('--no-figure', action='store_true', help='skip the figure')
     parser.add_argument('--max-modifier-inverse-gain', type=float, default=None,
                         help='saturation of the modifier inverse (default: controller default)')

@@ -27,6 +27,7 @@ import numpy as np
 
 from exo_bringup import analysis, stats
 from exo_bringup.offline import run_offline
+from exo_bringup.paths import bags_dir
 from exo_bringup.plants import make_ankle_plant
 from exo_high_level.core.gait_phase import GaitPhase, GaitPhaseParams
 from exo_high_level.core.profile import TorqueProfile
@@ -221,7 +222,7 @@ class ResultsFolder:
 
     def __init__(self, out: pathlib.Path | None, name: str) -> None:
         self.final = (pathlib.Path(out) if out is not None
-                      else pathlib.Path('bags', 'experiments', name, utc_stamp()))
+                      else bags_dir('experiments', name, utc_stamp()))
         self.partial = self.final.with_name(self.final.name + '.partial')
         for path in (self.final, self.partial):
             if path.exists():
