@@ -128,6 +128,32 @@ def test_ilc_gain_tiny(tmp_path) -> None:
         assert fit['fit_normalized_absolute'] is not None
 
 
+    # the look-ahead + Q variant, drawn against this run (--compare), on one spring
+    variant = _run(tmp_path, 'ilc-gain', '--strides', '3', '--warmup', '1', '--springs', 'S1',
+                   '--lookahead-s', '0.022', '--learning-filter-hz', '20',
+                   '--compare', str(tmp_path / 'run' / 'results.json'), out='variant')
+    assert variant['lookahead_s'] == pytest.approx(0.022)
+    assert variant['learning_filter_hz'] == pytest.approx(20.0)
+    assert variant['compared_with'].endswith('results.json')
+    assert 'compare' in variant['figures']
+    assert set(variant['fits']) == {'D2_S1'}
+    assert variant['fits']['D2_S1']['absolute'] != data['fits']['D2_S1']['absolute']
+    assert data['lookahead_s'] == 0.0 and data['learning_filter_hz'] == 0.0
+
+
+def test_ilc_gain_compare_refuses_a_bad_baseline(tmp_path, capsys) -> None:
+    other = tmp_path / 'other.json'
+    other.write_text(json.dumps({'experiment': 'torque-grid'}))
+    for bad in (other, tmp_path / 'missing.json'):
+        rc = cli.main(['ilc-gain', *TINY, '--compare', str(bad), '--out', str(tmp_path / 'x')])
+        assert rc == 1
+        assert '--compare' in capsys.readouterr().err
+        assert not (tmp_path / 'x').exists() and not (tmp_path / 'x.partial').exists()
+    with pytest.raises(SystemExit) as exc:
+        cli.main(['torque-grid', *TINY, '--compare', str(other)])
+    assert exc.value.code == 2
+
+
 def test_stiffness_tiny(tmp_path) -> None:
     data = _run(tmp_path, 'stiffness', '--strides', '3', '--warmup', '1')
     assert len(data['combinations']) == 2

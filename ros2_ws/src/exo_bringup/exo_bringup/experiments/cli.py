@@ -62,6 +62,9 @@ def parser() -> ArgumentParser:
     g.add_argument('--lookahead-s', type=float, default=None, metavar='D',
                    help='look-ahead D of eq. 4.23, s (not in eq. 5.6; default 0; Table 4.4: '
                         '0.022)')
+    g.add_argument('--compare', type=pathlib.Path, default=None, metavar='RESULTS_JSON',
+                   help='also draw this run against an earlier ilc-gain results.json (or its '
+                        'folder)')
     g.add_argument('--k-des', nargs='+', default=None, metavar='ID',
                    help='subset of the desired stiffnesses D1 D2 D3 (default all)')
     g.add_argument('--springs', nargs='+', default=None, metavar='ID',
@@ -69,7 +72,7 @@ def parser() -> ArgumentParser:
     return p
 
 
-ILC_ONLY = ('learning_filter_hz', 'lookahead_s', 'k_des', 'springs')
+ILC_ONLY = ('learning_filter_hz', 'lookahead_s', 'k_des', 'springs', 'compare')
 
 
 def main(argv: list[str]) -> int:

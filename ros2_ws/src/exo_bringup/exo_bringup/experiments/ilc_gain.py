@@ -28,12 +28,16 @@ Options beyond the printed eq. 5.6 (both off by default, recorded in the JSON as
 ``learning_filter_hz`` and ``lookahead_s``): ``--lookahead-s D`` (the look-ahead of eq. 4.23, which
 ch. 4's L7 has and eq. 5.6 does not) and ``--learning-filter-hz F`` (a zero-phase low-pass Q
 filter of the learned trajectory between strides); ``--k-des`` and ``--springs`` run a subset of
-the design. See ``exo_low_level/doc/lrn_only_filter.md``.
+the design. See ``exo_low_level/doc/lrn_only_filter.md``. ``--compare RESULTS_JSON`` also draws
+this run against an earlier ilc-gain run (``compare_absolute_normalized.png``: absolute and
+normalized absolute error per spring, the earlier run dashed).
 """
 
 from __future__ import annotations
 
+import json
 import math
+import pathlib
 import time
 from typing import Any
 
@@ -252,6 +256,70 @@ def plot(summary: dict[str, Any], path: Any, title: str) -> None:
     plt.close(fig)
 
 
+def load_baseline(path: Any) -> dict[str, Any]:
+    """An earlier ``ilc-gain`` results.json (or its folder) for ``--compare``.
+
+    Raises:
+        ValueError: unreadable, or not an ilc-gain results.json.
+    """
+    file = pathlib.Path(path)
+    if file.is_dir():
+        file = file / 'results.json'
+    try:
+        data = json.loads(file.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f'--compare: cannot read {file}: {exc}') from exc
+    if not isinstance(data, dict) or data.get('experiment') != 'ilc-gain' or 'fits' not in data:
+        raise ValueError(f'--compare: {file} is not an ilc-gain results.json')
+    return data
+
+
+def plot_comparison(base: dict[str, Any], current: dict[str, Any], path: Any,
+                    title: str) -> None:
+    """This run (solid, o) against an earlier one (dashed, x): absolute and normalized absolute
+    error against ln(K_l / K_l,opt), one column per spring, one colour per desired stiffness;
+    dotted verticals at this run's convex fitted optima. Only the combinations in both runs."""
+    plt = common.pyplot()
+    base_fits, fits = base['fits'], current['fits']
+    names = [n for n in fits if n in base_fits]
+    if not names:
+        raise ValueError('--compare: the two runs share no (K_des, spring) combination')
+    springs = [sp for sp in SPRINGS if any(fits[n]['spring'] == sp for n in names)]
+    k_des = [d for d in K_DES_NM_PER_DEG if any(fits[n]['k_des'] == d for n in names)]
+    fig, axes = plt.subplots(2, len(springs), figsize=(3.3 * len(springs) + 0.5, 6.0),
+                             squeeze=False)
+    cmap = plt.get_cmap('tab10')
+    for col, sp in enumerate(springs):
+        for row, idx in enumerate(('absolute', 'normalized_absolute')):
+            ax = axes[row][col]
+            for n in names:
+                f, b = fits[n], base_fits[n]
+                if f['spring'] != sp:
+                    continue
+                colour = cmap(k_des.index(f['k_des']) % 10)
+                ax.semilogy(np.log(b['ratios']), b[idx], 'x--', ms=4, lw=0.9, color=colour,
+                            label=f"{f['k_des']} {base.get('low_level_variant', 'eq. 5.6')}")
+                ax.semilogy(np.log(f['ratios']), f[idx], 'o-', ms=3, lw=1.2, color=colour,
+                            label=f"{f['k_des']} {current['low_level_variant']}")
+                fit = f[f'fit_{idx}']
+                if fit and math.isfinite(fit['optimum_ratio']):
+                    ax.axvline(math.log(fit['optimum_ratio']), color=colour, lw=0.8, ls=':')
+            ax.axvline(0.0, color='k', lw=0.6)
+            ax.grid(alpha=0.3, which='both')
+            if row == 0:
+                ax.set_title(sp, fontsize=9)
+            else:
+                ax.set_xlabel('ln(K_l / K_l,opt)')
+            if col == 0:
+                ax.set_ylabel('absolute error (N m)' if row == 0
+                              else 'normalized absolute (N m/deg^2)', fontsize=8)
+    common.legend(axes[0][0], fontsize=5, ncol=1)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
 def run(ns: Any) -> dict[str, Any]:
     k_des, springs, n_gains = tuple(K_DES_NM_PER_DEG), SPRINGS, N_GAINS
     warmup, strides = ns.warmup, ns.strides
@@ -266,6 +334,8 @@ def run(ns: Any) -> dict[str, Any]:
     extra = low_level_extras(getattr(ns, 'learning_filter_hz', None),
                              getattr(ns, 'lookahead_s', None))
     make_controller('lrn_only', 1.0 / 500.0, **extra)   # refuse a bad value before any run
+    compare = getattr(ns, 'compare', None)
+    baseline = load_baseline(compare) if compare is not None else None   # refuse early
     seeds = list(ns.seeds) if ns.seeds else [1]
     t0 = time.monotonic()
     ratios = gain_ratios(n_gains)
@@ -276,6 +346,14 @@ def run(ns: Any) -> dict[str, Any]:
     label = variant_label(extra)
     plot(summary, ns.folder.path(figure),
          f'{ns.plant} plant, {label}, {strides} strides after {warmup} warm-up')
+    figures = {'fig_5_6': figure}
+    if baseline is not None:
+        figures['compare'] = 'compare_absolute_normalized.png'
+        plot_comparison(baseline, {**summary, 'low_level_variant': label},
+                        ns.folder.path(figures['compare']),
+                        f"{ns.plant} plant, {strides} strides after {warmup} warm-up: "
+                        f"{baseline.get('low_level_variant', 'LRN only (eq. 5.6)')} (dashed, x) vs "
+                        f"{label} (solid, o); dotted: this run's convex fitted optima")
     return {'experiment': 'ilc-gain', 'plant': ns.plant, 'seeds': seeds, 'warmup': warmup,
             'strides': strides, 'quick': bool(ns.quick),
             'low_level': 'lrn_only', 'low_level_variant': label,
@@ -286,7 +364,8 @@ def run(ns: Any) -> dict[str, Any]:
             'conditions': [{**{k: v for k, v in r.items() if k != 'key'}, 'k_des': r['key'][0],
                             'spring': r['key'][1], 'gain_ratio': r['key'][2]}
                            for r in results],
-            **summary, 'thesis': THESIS, 'figures': {'fig_5_6': figure},
+            **summary, 'thesis': THESIS, 'figures': figures,
+            'compared_with': None if compare is None else str(compare),
             'wall_s': time.monotonic() - t0}
 
 
