@@ -274,6 +274,11 @@ def load_baseline(path: Any) -> dict[str, Any]:
     return data
 
 
+def _floats(values: list[Any]) -> np.ndarray:
+    """A JSON list of numbers with null for non-finite values, as floats (null -> nan)."""
+    return np.array([math.nan if v is None else v for v in values], dtype=float)
+
+
 def plot_comparison(base: dict[str, Any], current: dict[str, Any], path: Any,
                     title: str) -> None:
     """This run (solid, o) against an earlier one (dashed, x): absolute and normalized absolute
@@ -297,13 +302,12 @@ def plot_comparison(base: dict[str, Any], current: dict[str, Any], path: Any,
                 if f['spring'] != sp:
                     continue
                 colour = cmap(k_des.index(f['k_des']) % 10)
-                ax.semilogy(np.log(b['ratios']), b[idx], 'x--', ms=4, lw=0.9, color=colour,
-                            label=f"{f['k_des']} {base.get('low_level_variant', 'eq. 5.6')}")
-                ax.semilogy(np.log(f['ratios']), f[idx], 'o-', ms=3, lw=1.2, color=colour,
-                            label=f"{f['k_des']} {current['low_level_variant']}")
-                fit = f[f'fit_{idx}']
-                if fit and math.isfinite(fit['optimum_ratio']):
-                    ax.axvline(math.log(fit['optimum_ratio']), color=colour, lw=0.8, ls=':')
+                ax.semilogy(np.log(b['ratios']), _floats(b[idx]), 'x--', ms=4, lw=0.9, color=colour)
+                ax.semilogy(np.log(f['ratios']), _floats(f[idx]), 'o-', ms=3, lw=1.2, color=colour,
+                            label=f"{f['k_des']} ({K_DES_NM_PER_DEG[f['k_des']]:g} N m/deg)")
+                opt = (f[f'fit_{idx}'] or {}).get('optimum_ratio')
+                if opt is not None and math.isfinite(opt):   # JSON holds a non-convex fit as null
+                    ax.axvline(math.log(opt), color=colour, lw=0.8, ls=':')
             ax.axvline(0.0, color='k', lw=0.6)
             ax.grid(alpha=0.3, which='both')
             if row == 0:
