@@ -171,7 +171,8 @@ def test_learner_rejects_bad_settings(kw) -> None:
 
 # -- convergence on a linear plant --------------------------------------------------------------
 # torque = K_t (theta_p - R theta_e), pulley velocity a first-order lag of delta / T (eq. 4.12 with
-# the gear ratio cancelled), the ankle moving through a stance of 0.7 s.
+# the gear ratio cancelled), optionally delayed by ``delay_ticks`` loop samples (transport delay),
+# the ankle moving through a stance of 0.7 s.
 K_T = 190.0 / 2.90
 R = 2.90
 T_S = 0.250
@@ -183,19 +184,21 @@ ANKLE = 0.15 * np.sin(np.pi * _t / 0.7)
 ANKLE_RATE = 0.15 * np.pi / 0.7 * np.cos(np.pi * _t / 0.7)
 
 
-def run_linear_plant(ctrl, strides: int, stance_samples=None) -> np.ndarray:
+def run_linear_plant(ctrl, strides: int, stance_samples=None, delay_ticks: int = 0) -> np.ndarray:
     lag = 1.0 - math.exp(-DT / TAU_M_S)
     rms = []
     for n in range(strides):
         ctrl.on_stride_start(n)
         n_st = N_ST if stance_samples is None else stance_samples[n]
         theta, vel, sq = R * ANKLE[0], 0.0, 0.0
+        queue = [0.0] * delay_ticks      # commanded pulley velocities not yet applied
         for i in range(n_st):
             tau = K_T * (theta - R * ANKLE[i])
             terms = ctrl.step(DT, LowLevelSample(i, tau, DESIRED[i], theta, vel, ANKLE[i],
                                                  ANKLE_RATE[i], True, n, i))
             sq += (tau - DESIRED[i]) ** 2
-            vel += lag * (terms.total_rad() / T_S - vel)
+            queue.append(terms.total_rad() / T_S)
+            vel += lag * (queue.pop(0) - vel)
             theta += vel * DT
         rms.append(math.sqrt(sq / n_st))
     return np.array(rms)
@@ -242,3 +245,23 @@ def test_too_high_learning_gain_diverges_and_is_reset() -> None:
     k = int(np.argmax(np.isclose(rms[1:], first, rtol=1e-9))) + 1
     assert k > 1 and rms[k] == pytest.approx(first, rel=1e-9)
     assert np.max(rms) < 10.0 * first          # reset before the ripple ran away
+
+
+def test_printed_eq_5_6_builds_ripple_that_d_and_q_prevent() -> None:
+    """With a 6 ms transport delay, eq. 5.6 at K_l,opt = 1 / K_t first converges and then grows
+    (phase lag past 90 degrees above a few Hz); with D = 22 ms and a 20 Hz Q filter it converges
+    and stays converged (doc/lrn_only_filter.md)."""
+    kl = 1.0 / K_T
+    plain = make_controller('lrn_only', DT, learning_gain_rad_per_nm=kl, ripple_limit_rad=100.0)
+    rms_plain = run_linear_plant(plain, 120, delay_ticks=3)
+    filt = make_controller('lrn_only', DT, learning_gain_rad_per_nm=kl, ripple_limit_rad=100.0,
+                           lookahead_s=0.022, q_cutoff_hz=20.0)
+    rms_filt = run_linear_plant(filt, 120, delay_ticks=3)
+    assert rms_plain.min() < 0.1 * rms_plain[0]                  # it does learn at first ...
+    assert rms_plain[-1] > 3.0 * rms_plain.min()                 # ... then diverges slowly
+    assert rms_filt[-1] < 0.01 * rms_filt[0]                     # 40 N m -> 0.15 N m
+    assert rms_filt[-20:].max() < 1.05 * rms_filt[40:].min()     # and stays there
+    assert rms_filt[-1] < 0.05 * rms_plain[-1]
+    ripple = [ripple_rms(c.learner.values[:c.learner.learned_length], DT, 50.0)
+              for c in (plain, filt)]
+    assert ripple[1] < 0.1 * ripple[0]

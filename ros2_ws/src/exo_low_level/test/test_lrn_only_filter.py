@@ -3,7 +3,8 @@
 
 References: the eq. 5.6 / 4.22-4.23 recursions written out here, the closed-form magnitude
 ``1 / (1 + (tan(pi f dt) / tan(pi f_c dt))**4)`` of a digital (bilinear) order-2 Butterworth run
-forward and backward, and a linear series-elastic plant with a transport delay written here.
+forward and backward. The closed-loop check on a linear series-elastic plant with a transport
+delay is in test_learning.py (``test_printed_eq_5_6_builds_ripple_that_d_and_q_prevent``).
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from exo_low_level.core.learning import (
     Q_FILTER_ORDER,
     StrideLearner,
     q_filter_sos,
-    ripple_rms,
     zero_phase_lowpass,
 )
 from exo_low_level.core.registry import make_controller, param_specs
@@ -175,56 +175,3 @@ def test_registry_refuses_out_of_range_values() -> None:
     # a cut-off in range at 500 Hz but above the Nyquist rate of a slower loop
     with pytest.raises(ValueError, match='Nyquist'):
         LearningOnly(LrnOnlyParams(q_cutoff_hz=150.0), 0.005)
-
-
-# -- closed loop: a delayed linear series-elastic plant ------------------------------------------
-# torque = K_t (theta_p - R theta_e); pulley velocity a 5 ms first-order lag of delta / T (eq. 4.12
-# with the gear ratio cancelled) delayed by 6 ms (the plant's transport delay); a 0.7 s stance.
-K_T = 190.0 / 2.90
-R = 2.90
-T_S = 0.250
-TAU_M_S = 0.005
-DELAY = 3
-N_ST = 350
-_t = np.arange(N_ST) * DT
-DESIRED = np.where((_t > 0.1) & (_t < 0.6), 40.0 * np.sin(np.pi * (_t - 0.1) / 0.5) ** 2, 0.0)
-ANKLE = 0.15 * np.sin(np.pi * _t / 0.7)
-
-
-def run_delayed_plant(ctrl, strides: int) -> np.ndarray:
-    lag = 1.0 - math.exp(-DT / TAU_M_S)
-    rms = []
-    for n in range(strides):
-        ctrl.on_stride_start(n)
-        theta, vel, sq = R * ANKLE[0], 0.0, 0.0
-        queue = [0.0] * DELAY
-        for i in range(N_ST):
-            tau = K_T * (theta - R * ANKLE[i])
-            terms = ctrl.step(DT, LowLevelSample(i, tau, DESIRED[i], theta, vel, ANKLE[i], 0.0,
-                                                 True, n, i))
-            sq += (tau - DESIRED[i]) ** 2
-            queue.append(terms.total_rad() / T_S)
-            vel += lag * (queue.pop(0) - vel)
-            theta += vel * DT
-        rms.append(math.sqrt(sq / N_ST))
-    return np.array(rms)
-
-
-def test_printed_eq_5_6_builds_ripple_that_d_and_q_prevent() -> None:
-    """With the plant's delay, eq. 5.6 at K_l,opt = 1 / K_t first converges and then grows
-    (phase lag past 90 degrees above a few Hz); with D = 22 ms and a 20 Hz Q filter it converges
-    and stays converged."""
-    kl = 1.0 / K_T
-    plain = make_controller('lrn_only', DT, learning_gain_rad_per_nm=kl, ripple_limit_rad=100.0)
-    rms_plain = run_delayed_plant(plain, 120)
-    filt = make_controller('lrn_only', DT, learning_gain_rad_per_nm=kl, ripple_limit_rad=100.0,
-                           lookahead_s=0.022, q_cutoff_hz=20.0)
-    rms_filt = run_delayed_plant(filt, 120)
-    assert rms_plain.min() < 0.1 * rms_plain[0]                  # it does learn at first ...
-    assert rms_plain[-1] > 3.0 * rms_plain.min()                 # ... then diverges slowly
-    assert rms_filt[-1] < 0.01 * rms_filt[0]                     # 40 N m -> 0.15 N m
-    assert rms_filt[-20:].max() < 1.05 * rms_filt[40:].min()     # and stays there
-    assert rms_filt[-1] < 0.05 * rms_plain[-1]
-    ripple = [ripple_rms(c.learner.values[:c.learner.learned_length], DT, 50.0)
-              for c in (plain, filt)]
-    assert ripple[1] < 0.1 * ripple[0]

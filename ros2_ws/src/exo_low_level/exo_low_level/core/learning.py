@@ -41,7 +41,7 @@ Choices the thesis leaves open (see doc/controllers.md):
   The array is extended at both ends by its end values (what ``extend='hold'`` reads past the
   end) for 3 cut-off periods; an odd (point-symmetric) extension, scipy's default, passes the
   end value with unit gain, so an end error that the filtered trajectory cannot remove is
-  integrated without bound (seen on a delayed linear plant, test_lrn_only_filter.py).
+  integrated without bound (seen on a delayed linear plant, test_learning.py).
   ``x(0 .. D - 1)`` are never commanded (eq. 4.23 reads ``x(i + D)``) yet keep integrating the
   errors of the first D samples after heel strike, which no learned command can reach; with the
   filter they are set to ``x(D)`` after each update so that this drift cannot leak into the
