@@ -36,7 +36,6 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from exo_low_level.arm.controller import (
@@ -47,13 +46,9 @@ from exo_low_level.arm.controller import (
 )
 from exo_low_level.arm.models import NOMINAL_MODELS
 from exo_low_level.arm.trajectory import CircleTrajectory, QuinticLine
-from exo_low_level.nodes.runtime import FaultLatch, run_node
+from exo_low_level.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
 from exo_msgs.msg import ArmCommand, ArmState, FaultStatus, HumanForce
 
-CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
-# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
-STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 CONTROLLER_ID = 'region_passivity'
 
 _THERAPIST_FIELDS = ('a_h_m', 'k1_n_per_m', 'a_per_m2', 'p_n_per_m', 'beta_rad', 'sigma_rad',

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
-"""What every node of this package shares: ``run_node`` (the process main) and ``FaultLatch``.
+"""What every node of this package shares: ``run_node`` (the process main), ``FaultLatch``
+and the QoS of the loop-rate streams.
 
 Kept per package on purpose: the functional packages share nothing but exo_msgs (DESIGN.md).
 """
@@ -12,6 +13,13 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+#: subscriptions of the loop-rate streams
+CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
+# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:

@@ -35,7 +35,6 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from exo_low_level.core.learning import learning_diverged_count
@@ -44,13 +43,8 @@ from exo_low_level.core.registry import CONTROLLER_IDS, make_loop_controller, pa
 from exo_low_level.core.swing import SwingParams
 from exo_low_level.core.torque_loop import TorqueLoop, TorqueLoopParams
 from exo_low_level.core.types import LowLevelSample, TorqueController
-from exo_low_level.nodes.runtime import FaultLatch, run_node
+from exo_low_level.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
 from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand, StrideSummary, TorqueSetpoint
-
-CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
-# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
-STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 # (name, default, min, max, description) of the loop parameters
 _LOOP_PARAMS = (

@@ -38,19 +38,13 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand, PlantGroundTruth
 from exo_plant_sim.core.human_gait import GaitParams
 from exo_plant_sim.core.interface import AnkleDevice, SensorSample
 from exo_plant_sim.core.simple_plant import SimpleAnklePlant, SimplePlantParams
-from exo_plant_sim.nodes.runtime import FaultLatch, run_node
-
-CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
-# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
-STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+from exo_plant_sim.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
 
 # (name, default, min, max, description) of the simple plant's physical constants
 _PLANT_PARAMS = (

@@ -26,19 +26,13 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from exo_msgs.msg import ArmCommand, ArmState, FaultStatus, HumanForce
 from exo_plant_sim.arm.human import ConstantForce, HumanForceModel, RandomForce
 from exo_plant_sim.arm.models import LinearInParametersArm, PlanarArm, RRRArm
 from exo_plant_sim.arm.plant import ArmPlant, ArmPlantParams, ArmSample
-from exo_plant_sim.nodes.runtime import FaultLatch, run_node
-
-CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
-# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
-STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+from exo_plant_sim.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
 
 # planar: x = [0.4 0.31] m, 1 cm off the ch. 3.5.2 path start; rrr: the ch. 3.5.1 q0
 _DEFAULT_Q0 = {'planar': [-0.10342728, 1.52547469], 'rrr': [2.3, 2.7, 1.2]}

@@ -36,7 +36,7 @@ from exo_plant_sim.drivers.canopen_drive import CanopenAnkleDrive, CanopenDriveP
 from exo_plant_sim.drivers.cia402 import DriveUnits
 from exo_plant_sim.drivers.io_node import IoScaling
 from exo_plant_sim.drivers.sim_slaves import DRIVE_EDS, IO_EDS, SimulatedRig
-from exo_plant_sim.nodes.ankle_plant import CONTROL_QOS, STREAM_QOS
+from exo_plant_sim.nodes.runtime import CONTROL_QOS, STREAM_QOS
 
 _D = CanopenDriveParams()
 _U = DriveUnits()

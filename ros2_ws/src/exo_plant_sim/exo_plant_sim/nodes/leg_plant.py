@@ -29,7 +29,6 @@ from typing import Any
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from exo_msgs.msg import FaultStatus, HipSensors, KneeAnkleSensors, TorqueSetpoint
@@ -40,12 +39,7 @@ from exo_plant_sim.leg.rigs import (
     KneeAnkleStanceRig,
 )
 from exo_plant_sim.nodes.ankle_plant import stamp_of
-from exo_plant_sim.nodes.runtime import FaultLatch, run_node
-
-CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
-# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
-STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+from exo_plant_sim.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
 
 
 class _LegPlantNode(FaultLatch, Node):
