@@ -23,6 +23,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FaultStatus.msg"
   "msg/KneeAnkleSensors.msg"
   "msg/HipSensors.msg"
+  "msg/DriveState.msg"
   "srv/SetCondition.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )

@@ -1,0 +1,99 @@
+# SPDX-License-Identifier: Apache-2.0
+"""What every node of the workspace shares: ``run_node`` (the process main), ``FaultLatch`` and
+the QoS profiles. One copy, below the functional packages (they import it; it imports none of
+them).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from exo_safety import signals
+
+#: subscriptions of the loop-rate streams
+CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+#: writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
+#: (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: state that a late joiner must see at once (drive arming state): the last sample is kept
+STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: fault status and e-stop requests
+EVENT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None,
+             errors: tuple[type[BaseException], ...] = ()) -> int:
+    """The main of a node process: init, build the node, spin until SIGINT / SIGTERM, stop.
+
+    rclpy's own signal handlers are off (:mod:`exo_safety.signals` records the request instead),
+    so a signal at any instant (imports, init, construction, spin, shutdown) ends the process
+    through the same path: ``node.shutdown()`` (a motor node disables its motor there), destroy,
+    ``rclpy.try_shutdown()``, exit code 0. An exception of a type in ``errors`` raised while the
+    node starts is printed as one line and gives exit code 1.
+    """
+    signals.install()
+    if signals.stop_requested():
+        return 0
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node: Node | None = None
+    executor: EventsExecutor | None = None
+    code = 0
+    try:
+        if not signals.stop_requested():
+            node = factory()
+            # EventsExecutor (C++ event queue): far less CPU per message than the
+            # SingleThreadedExecutor; spin_once with a short timeout so the stop request is
+            # seen within 50 ms
+            executor = EventsExecutor()
+            executor.add_node(node)
+            while not signals.stop_requested() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except errors as exc:
+        print(f'{sys.argv[0].rsplit("/", 1)[-1]}: {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            shutdown = getattr(node, 'shutdown', None)
+            try:
+                if shutdown is not None:
+                    shutdown()
+            finally:
+                if executor is not None:
+                    executor.remove_node(node)
+                node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        rclpy.try_shutdown()
+    return code
+
+
+class FaultLatch:
+    """Mixin for a Node: ``_raise`` latches fault bits, logs and publishes each new one once.
+
+    The node provides ``latched_flags`` (int) and ``_publish_faults(active, text)``; fault status
+    is published on change (here) and periodically by the node in its own time (sim time in
+    lockstep), never on a wall timer in a lockstep graph.
+    """
+
+    latched_flags: int
+
+    def _publish_faults(self, active: int = 0, text: str = '') -> None:
+        raise NotImplementedError
+
+    def _raise(self, flags: int, text: str) -> None:
+        new = flags & ~self.latched_flags
+        self.latched_flags |= flags
+        if new:
+            self.get_logger().warning(text)  # type: ignore[attr-defined]
+            self._publish_faults(flags, text)
