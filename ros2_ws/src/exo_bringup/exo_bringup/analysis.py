@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_bringup.bagio import read_messages
+from exo_bringup.bagio import Bag, read_messages
 from exo_low_level.core.metrics import average_stride_rmse_nm, stride_rmse_nm
 
 BEFORE_FIRST_HEEL_STRIKE_S = 1e8  # setpoints carry min(time since heel strike, 1e9)
@@ -58,17 +58,13 @@ def tracking_metrics(strides: list[tuple[np.ndarray, np.ndarray]],
     }
 
 
-def bag_traces(bag: pathlib.Path | str) -> dict[str, np.ndarray]:
+def bag_traces(bag: pathlib.Path | str | Bag) -> dict[str, np.ndarray]:
     """Per-tick traces joined by tick: sensors, setpoints and commands of an ankle bag.
 
-    A bag left by a killed recorder is first repaired in place (readable up to its last
-    flushed record); a read-only bag is read as it is.
+    The bag is read read-only (:class:`exo_bringup.bagio.Bag`): a bag left by a killed recorder
+    or otherwise damaged is repaired in memory, never on disk; what was dropped is in the Bag's
+    ``report``.
     """
-    from exo_bringup.nodes.recorder import repair_bag
-    try:
-        repair_bag(bag)
-    except OSError:
-        pass
     sensors: dict[int, Any] = {}
     setpoints: dict[int, Any] = {}
     commands: dict[int, Any] = {}
@@ -78,7 +74,8 @@ def bag_traces(bag: pathlib.Path | str) -> dict[str, np.ndarray]:
         topics[topic][int(msg.tick)] = msg
     ticks = sorted(set(sensors) & set(setpoints))
     if not ticks:
-        raise ValueError(f'{bag}: no tick has both /exo/sensors and /exo/torque_setpoint')
+        name = bag.path if isinstance(bag, Bag) else bag
+        raise ValueError(f'{name}: no tick has both /exo/sensors and /exo/torque_setpoint')
     return {
         'tick': np.array(ticks, dtype=float),
         'torque_nm': np.array([sensors[k].torque_nm for k in ticks]),

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from exo_bringup import analysis, bagio, stats
-from exo_bringup.cliutil import ArgumentParser
+from exo_bringup.cliutil import ArgumentParser, float_in, int_in, run
 
 
 def _pyplot() -> Any:
@@ -87,17 +87,25 @@ def plot_comparison(results: list[dict[str, Any]], labels: list[str], path: path
     plt.close(fig)
 
 
-def analyze_bag(bag: pathlib.Path, warmup: int, rate_hz: float, figure: pathlib.Path,
-                convergence_figure: pathlib.Path, block: int) -> dict[str, Any]:
-    traces = analysis.bag_traces(bag)
+def analyze_bag(bag: pathlib.Path | bagio.Bag, warmup: int, rate_hz: float,
+                figure: pathlib.Path, convergence_figure: pathlib.Path,
+                block: int) -> dict[str, Any]:
+    """Metrics and figures of one bag (read read-only; see :class:`exo_bringup.bagio.Bag`)."""
+    opened = bagio.open_bag(bag)
+    name = opened.path.name
+    traces = analysis.bag_traces(opened)
     metrics = analysis.traces_metrics(traces, warmup)
-    analysis.plot_strides(traces, rate_hz, figure, f'{bag.name}: {metrics["strides"]} strides')
+    analysis.plot_strides(traces, rate_hz, figure, f'{name}: {metrics["strides"]} strides')
     conv = convergence_of(traces, block)
-    plot_convergence(conv, convergence_figure, f'{bag.name}: convergence')
-    info = bagio.bag_info(bag)
+    plot_convergence(conv, convergence_figure, f'{name}: convergence')
+    info = bagio.bag_info(opened)
+    report = opened.report
     return {**metrics, 'figure': str(figure), 'convergence': conv,
             'convergence_figure': str(convergence_figure),
-            'topics': {t: v['count'] for t, v in info['topics'].items()}}
+            'topics': {t: v['count'] for t, v in info['topics'].items()},
+            'bag_damage': {'damaged': report.damaged, 'problems': list(report.problems),
+                           'dropped_messages': report.dropped_messages,
+                           'dropped_bytes': report.dropped_bytes}}
 
 
 def _clean(obj: Any) -> Any:
@@ -111,13 +119,21 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
+PROG = 'exo analyze'
+
+
 def main(argv: list[str]) -> int:
-    parser = ArgumentParser(prog='exo analyze', description=__doc__.splitlines()[0])
+    """``./exo analyze``: one line and exit 2 for a bad argument or an unreadable bag."""
+    return run(PROG, lambda: _main(argv))
+
+
+def _main(argv: list[str]) -> int:
+    parser = ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
     parser.add_argument('bags', type=pathlib.Path, nargs='+', metavar='BAG',
                         help='rosbag2 folder(s) (hold metadata.yaml); several: one per condition')
-    parser.add_argument('--warmup-strides', type=int, default=0)
-    parser.add_argument('--rate-hz', type=float, default=500.0)
-    parser.add_argument('--block', type=int, default=20,
+    parser.add_argument('--warmup-strides', type=int_in(0, 1_000_000), default=0)
+    parser.add_argument('--rate-hz', type=float_in(0.0, 1e6, lo_open=True), default=500.0)
+    parser.add_argument('--block', type=int_in(1, 1_000_000), default=20,
                         help='strides per convergence block (Fig. S4: 20)')
     parser.add_argument('--labels', nargs='+', default=None, help='condition names, one per bag')
     parser.add_argument('--figure', type=pathlib.Path, default=None,
@@ -125,41 +141,35 @@ def main(argv: list[str]) -> int:
                              'analysis.png); with several bags the comparison PNG')
     parser.add_argument('--json', action='store_true')
     ns = parser.parse_args(argv)
-    if ns.block < 1:
-        parser.error(f'--block must be >= 1, got {ns.block}')
     labels = ns.labels or [b.name for b in ns.bags]
     if len(labels) != len(ns.bags):
         parser.error(f'--labels needs one name per bag ({len(ns.bags)}), got {len(labels)}')
     if len(set(labels)) != len(labels):
         labels = [f'{i}:{name}' for i, name in enumerate(labels)]
-    for bag in ns.bags:
-        if not (bag / 'metadata.yaml').is_file():
-            print(f'exo analyze: {bag} is not a rosbag2 folder (no metadata.yaml)',
-                  file=sys.stderr)
-            return 1
+    opened = [bagio.Bag(bag) for bag in ns.bags]  # every bag checked before any work
     single = len(ns.bags) == 1
     results = []
-    try:
-        for bag in ns.bags:
-            if single:
-                figure = ns.figure or bag.parent / 'torque_tracking_analysis.png'
-                conv_fig = bag.parent / 'convergence_analysis.png'
-            else:
-                figure = bag.parent / f'{bag.name}_torque_tracking_analysis.png'
-                conv_fig = bag.parent / f'{bag.name}_convergence_analysis.png'
-            results.append(analyze_bag(bag, ns.warmup_strides, ns.rate_hz, figure, conv_fig,
-                                       ns.block))
+    for bag, b in zip(ns.bags, opened):
         if single:
-            out: dict[str, Any] = results[0]
+            figure = ns.figure or bag.parent / 'torque_tracking_analysis.png'
+            conv_fig = bag.parent / 'convergence_analysis.png'
         else:
-            comparison = ns.figure or ns.bags[0].parent / 'comparison_analysis.png'
-            plot_comparison(results, labels, comparison)
-            out = {'bags': [{'bag': str(b), 'label': lab, **r}
-                            for b, lab, r in zip(ns.bags, labels, results)],
-                   'ttests': compare(results, labels), 'comparison_figure': str(comparison)}
-    except (ValueError, KeyError) as exc:
-        print(f'exo analyze: {exc}', file=sys.stderr)
-        return 1
+            figure = bag.parent / f'{bag.name}_torque_tracking_analysis.png'
+            conv_fig = bag.parent / f'{bag.name}_convergence_analysis.png'
+        try:
+            results.append(analyze_bag(b, ns.warmup_strides, ns.rate_hz, figure, conv_fig,
+                                       ns.block))
+        finally:  # said also when what is left is not enough
+            if b.report.damaged:
+                print(f'{PROG}: {b.report.line(bag)}', file=sys.stderr)
+    if single:
+        out: dict[str, Any] = results[0]
+    else:
+        comparison = ns.figure or ns.bags[0].parent / 'comparison_analysis.png'
+        plot_comparison(results, labels, comparison)
+        out = {'bags': [{'bag': str(b), 'label': lab, **r}
+                        for b, lab, r in zip(ns.bags, labels, results)],
+               'ttests': compare(results, labels), 'comparison_figure': str(comparison)}
     if ns.json:
         print(json.dumps(_clean(out), sort_keys=True))
         return 0

@@ -1,16 +1,23 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Shared pieces of the ./exo command-line tools."""
+"""Shared pieces of the ./exo command-line tools: the one error convention (exo_safety.cli).
+
+A bad argument or input prints one line ``prog: message`` on stderr and exits 2; see
+:mod:`exo_safety.cli` (kept there so the functional packages share it without importing
+exo_bringup).
+"""
 
 from __future__ import annotations
 
-import argparse
-import sys
-from typing import NoReturn
+from exo_safety.cli import (
+    EXIT_USAGE,
+    ArgumentParser,
+    CliError,
+    float_in,
+    int_in,
+    one_line,
+    report,
+    run,
+)
 
-
-class ArgumentParser(argparse.ArgumentParser):
-    """argparse that reports a bad argument in one line (``prog: error``) and exits 2."""
-
-    def error(self, message: str) -> NoReturn:
-        print(f'{self.prog}: {message} (see --help)', file=sys.stderr)
-        raise SystemExit(2)
+__all__ = ['EXIT_USAGE', 'ArgumentParser', 'CliError', 'float_in', 'int_in', 'one_line',
+           'report', 'run']
