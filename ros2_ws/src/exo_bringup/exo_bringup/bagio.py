@@ -474,6 +474,11 @@ class Bag:
         for topic, _, stamp, _, msg in self._iter(topics, True):
             yield topic, stamp, msg
 
+    def records(self, topics: Iterable[str] | None = None
+                ) -> Iterator[tuple[str, str, int, bytes, Any]]:
+        """(topic, msgtype, timestamp ns, raw CDR, deserialized message) in time order."""
+        return self._iter(topics, True)
+
     def _iter(self, topics: Iterable[str] | None, check: bool
               ) -> Iterator[tuple[str, str, int, bytes, Any]]:
         wanted = None if topics is None else set(topics)

@@ -124,7 +124,7 @@ def test_several_bags_give_t_tests(bags, capsys) -> None:
 
 
 def test_bad_inputs(bags, tmp_path, capsys) -> None:
-    assert analyze_cli.main([str(tmp_path)]) == 1
+    assert analyze_cli.main([str(tmp_path)]) == 2
     assert 'not a rosbag2 folder' in capsys.readouterr().err
     path, _ = bags['pd']
     with pytest.raises(SystemExit) as exc:

@@ -49,7 +49,7 @@ def test_analyze_cli_matches_demo_summary(bag) -> None:
     assert got['topics']['/exo/sensors'] == summary['run']['ticks']
     bad = subprocess.run([str(ROOT / 'exo'), 'analyze', str(path.parent)], capture_output=True,
                          text=True, timeout=300)
-    assert bad.returncode == 1 and 'not a rosbag2 folder' in bad.stderr
+    assert bad.returncode == 2 and 'not a rosbag2 folder' in bad.stderr
 
 
 def test_launch_files_compile() -> None:
