@@ -1,10 +1,14 @@
 # The demo: the simulated plant + H1 time profile + PD* in lockstep at 500 Hz.
-# Node sections are ordinary ROS 2 parameter files (usable with --params-file on a lab PC).
+# An rcl parameter file: every top-level key is a node name holding ros__parameters, so a lab PC
+# passes it to each node with --params-file (ankle_sim.launch.py does). `graph` holds the graph
+# runner's own settings (./exo demo, `ros2 run exo_bringup graph`); no node has that name, so
+# rcl parses it and every node ignores it.
 graph:
-  mode: lockstep
-  rate_hz: 500.0
-  seed: 1
-  strides: 30
+  ros__parameters:
+    mode: lockstep
+    rate_hz: 500.0
+    seed: 1
+    strides: 30
 
 ankle_plant:
   ros__parameters:

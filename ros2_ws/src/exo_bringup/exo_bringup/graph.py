@@ -7,12 +7,18 @@ per process are instantiated here on a single SingleThreadedExecutor, in lockste
 other nodes use sim time) or in real time (the plant steps on a wall timer). Tests and the demo
 use it; ``ros2 run exo_bringup graph --ros-args -p config:=FILE`` runs a configuration standalone.
 
-A configuration is a ROS 2 parameter YAML with one extra ``graph`` section::
+A configuration is an rcl parameter file (every top-level key a node name or ``/**`` holding
+``ros__parameters``, so launch_ros can hand the same file to each node with ``--params-file``);
+the runner's own settings sit under the key ``graph``, which no node is called::
 
-    graph: {mode: lockstep, rate_hz: 500.0, seed: 1, strides: 30, executor: events}
+    graph: {ros__parameters: {mode: lockstep, rate_hz: 500.0, seed: 1, strides: 30,
+                              executor: events}}
+    /**: {ros__parameters: {safety: {max_motor_velocity_rad_s: 300.0}}}
     ankle_plant: {ros__parameters: {delay_s: 0.006}}
     torque_profile: {ros__parameters: {generator: time, time: {peak_torque_nm: 45.0}}}
     torque_loop: {ros__parameters: {controller: pd}}
+
+As under rcl, the ``/**`` parameters apply to every node and a node's own section wins over them.
 """
 
 from __future__ import annotations
@@ -29,14 +35,19 @@ import rclpy
 import yaml
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from exo_bringup.nodes.recorder import RecorderNode
 from exo_high_level.nodes.torque_profile import TorqueProfileNode
 from exo_low_level.nodes.torque_loop import TorqueLoopNode
 from exo_plant_sim.nodes.ankle_plant import AnklePlantNode
+from exo_safety.drive_client import arm_drive
 
 NODE_SECTIONS = ('ankle_plant', 'torque_profile', 'torque_loop', 'recorder')
+#: the top-level key of the graph runner's settings; ``/**`` (rcl's wildcard) applies to all nodes
+GRAPH_SECTION = 'graph'
+WILDCARD = '/**'
 GRAPH_DEFAULTS: dict[str, Any] = {'mode': 'lockstep', 'rate_hz': 500.0, 'seed': 1, 'strides': 30,
                                   'executor': 'events'}
 # rclpy's EventsExecutor (C++ event queue) runs the lockstep chain about 5x faster than the
@@ -60,8 +71,26 @@ def flatten(params: dict[str, Any], prefix: str = '') -> dict[str, Any]:
     return out
 
 
+def _ros_parameters(path: pathlib.Path, key: str, body: Any) -> dict[str, Any]:
+    """The ``ros__parameters`` mapping of one top-level key, checked as rcl checks it."""
+    if body is None:
+        return {}
+    if not isinstance(body, dict) or set(body) != {'ros__parameters'}:
+        got = sorted(body) if isinstance(body, dict) else type(body).__name__
+        raise ValueError(f'{path}: {key!r} must hold only ros__parameters (an rcl parameter '
+                         f'file), got {got}')
+    params = body['ros__parameters'] or {}
+    if not isinstance(params, dict):
+        raise ValueError(f'{path}: {key}.ros__parameters must be a mapping, got {params!r}')
+    return params
+
+
 def load_config(path: pathlib.Path | str) -> dict[str, Any]:
-    """Read a graph configuration YAML (see the module docstring); ValueError if malformed."""
+    """Read a graph configuration (see the module docstring); ValueError if malformed.
+
+    Returns ``{'graph': settings, '<node>': {dotted name: value}}`` for every node of
+    :data:`NODE_SECTIONS`, with the ``/**`` parameters below each node's own.
+    """
     path = pathlib.Path(path)
     try:
         raw = yaml.safe_load(path.read_text(encoding='utf-8')) or {}
@@ -69,20 +98,26 @@ def load_config(path: pathlib.Path | str) -> dict[str, Any]:
         raise ValueError(f'cannot read graph configuration {path}: {exc}') from exc
     if not isinstance(raw, dict):
         raise ValueError(f'{path}: a graph configuration must be a mapping')
-    unknown = set(raw) - set(NODE_SECTIONS) - {'graph'}
+    unknown = set(raw) - set(NODE_SECTIONS) - {GRAPH_SECTION, WILDCARD}
     if unknown:
-        raise ValueError(f'{path}: unknown sections {sorted(unknown)}; '
-                         f'expected graph, {", ".join(NODE_SECTIONS)}')
-    config: dict[str, Any] = {'graph': {**GRAPH_DEFAULTS, **(raw.get('graph') or {})}}
+        raise ValueError(f'{path}: unknown sections {sorted(unknown)}; expected '
+                         f'{GRAPH_SECTION}, {WILDCARD}, {", ".join(NODE_SECTIONS)}')
+    settings = flatten(_ros_parameters(path, GRAPH_SECTION, raw.get(GRAPH_SECTION)))
+    bad = set(settings) - set(GRAPH_DEFAULTS)
+    if bad:
+        raise ValueError(f'{path}: unknown graph settings {sorted(bad)}; expected '
+                         f'{", ".join(GRAPH_DEFAULTS)}')
+    common = flatten(_ros_parameters(path, WILDCARD, raw.get(WILDCARD)))
+    config: dict[str, Any] = {GRAPH_SECTION: {**GRAPH_DEFAULTS, **settings}}
     for section in NODE_SECTIONS:
-        body = raw.get(section) or {}
-        config[section] = flatten(body.get('ros__parameters', {}) if isinstance(body, dict)
-                                  else {})
+        config[section] = {**common,
+                           **flatten(_ros_parameters(path, section, raw.get(section)))}
     return config
 
 
 def default_config() -> dict[str, Any]:
-    return {'graph': dict(GRAPH_DEFAULTS), **{s: {} for s in NODE_SECTIONS}}
+    """The runner's defaults and no node parameters (every node on its declared defaults)."""
+    return {GRAPH_SECTION: dict(GRAPH_DEFAULTS), **{s: {} for s in NODE_SECTIONS}}
 
 
 def _overrides(values: dict[str, Any]) -> list[Parameter]:
@@ -128,13 +163,17 @@ class GraphRunner:
                 {**common, **timed, **config.get('torque_loop', {})}))
             self.high = TorqueProfileNode(context=context, parameter_overrides=_overrides(
                 {**common, **timed, **config.get('torque_profile', {})}))
+            # lockstep sim time counts from the wall-clock start of the run (bags show the date)
+            self.sim_epoch_ns = (time.time_ns() // 1_000_000_000) * 1_000_000_000 if sim else 0
             self.plant = AnklePlantNode(context=context, parameter_overrides=_overrides({
                 **common, 'mode': self.mode, 'seed': self.seed, 'autostart': False,
-                **config.get('ankle_plant', {})}))
+                'sim_epoch_ns': self.sim_epoch_ns, **config.get('ankle_plant', {})}))
+            # the runner's own node: it arms the drive through its service, like any client
+            self.client = Node('graph_runner', context=context)
         except BaseException:
             self.close()
             raise
-        self.nodes += [self.low, self.high, self.plant]
+        self.nodes += [self.low, self.high, self.plant, self.client]
         executor_kind = g.get('executor', 'events')
         if executor_kind not in EXECUTORS:
             self.close()
@@ -187,6 +226,7 @@ class GraphRunner:
         """Run until the torque_profile node detects the heel strike of stride ``strides``."""
         self.wait_connected()
         t0 = time.monotonic()
+        self.arm()
         if self.mode == 'lockstep':
             self.plant.kick()
         last_tick, last_progress_t = -1, time.monotonic()
@@ -214,6 +254,18 @@ class GraphRunner:
         return {'ticks': ticks, 'wall_s': wall, 'sim_s': ticks / self.rate_hz,
                 'realtime_factor': ticks / self.rate_hz / wall if wall > 0 else float('inf'),
                 'lockstep_timeouts': self.plant.lockstep_timeouts}
+
+    def arm(self, timeout_s: float = 10.0) -> None:
+        """Arm the drive through ``/exo/drive/arm`` (real time: once commands flow)."""
+        if self.mode == 'realtime':
+            deadline = time.monotonic() + timeout_s
+            while self.plant.safety.guard.accepted == 0:
+                if time.monotonic() > deadline:
+                    raise GraphError(f'no motor command reached the drive in {timeout_s} s')
+                self.executor.spin_once(timeout_sec=0.01)
+        ok, text = arm_drive(self.client, self.executor, '/exo', timeout_s)
+        if not ok:
+            raise GraphError(f'the drive refused to arm: {text}')
 
     def drain(self, timeout_s: float = 5.0) -> None:
         """Spin until the recorder holds every sample, setpoint and command published."""

@@ -1,35 +1,15 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Lab PC launch: the ankle graph on the simulated plant, one process per node, in real time.
+"""Lab PC launch, in real time: the ankle graph on the simulated plant.
 
-    ros2 launch exo_bringup ankle_sim.launch.py [bag:=bags/session1]
+    ros2 launch exo_bringup ankle_sim.launch.py [bag:=bags/session1 controller:=pd_dlrn]
 
-(Needs ros2launch / launch_ros from a ROS 2 Jazzy install; not available from PyPI, so
-``./exo demo`` and the graph runner are the in-process equivalent here.)
+Nodes: ankle_plant, torque_profile, torque_loop. ``ros2 launch exo_bringup ankle_sim.launch.py
+--show-args`` lists the arguments; the nodes and their parameter files come from
+:func:`exo_bringup.launch_specs.node_specs` ('ankle_sim').
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PythonExpression
-from launch_ros.actions import Node
+from exo_bringup.launch_actions import launch_description
 
 
-def generate_launch_description() -> LaunchDescription:
-    params = os.path.join(get_package_share_directory('exo_bringup'), 'config',
-                          'ankle_demo.yaml')
-    bag = LaunchConfiguration('bag')
-    return LaunchDescription([
-        DeclareLaunchArgument('bag', default_value='', description='bag folder to record'),
-        Node(package='exo_plant_sim', executable='ankle_plant', name='ankle_plant',
-             parameters=[params, {'mode': 'realtime'}]),
-        Node(package='exo_high_level', executable='torque_profile', name='torque_profile',
-             parameters=[params]),
-        Node(package='exo_low_level', executable='torque_loop', name='torque_loop',
-             parameters=[params]),
-        Node(package='exo_bringup', executable='recorder', name='recorder',
-             parameters=[{'output': bag}],
-             condition=IfCondition(PythonExpression(["'", bag, "' != ''"]))),
-    ])
+def generate_launch_description():  # -> launch.LaunchDescription
+    return launch_description('ankle_sim')

@@ -1,0 +1,39 @@
+# SPDX-License-Identifier: Apache-2.0
+"""launch / launch_ros actions of a configuration of :mod:`exo_bringup.launch_specs`.
+
+Each ``launch/<configuration>.launch.py`` is ``generate_launch_description()`` returning
+:func:`launch_description` of its name. The launch arguments are resolved at launch time
+(``OpaqueFunction``) and handed as strings to :func:`~exo_bringup.launch_specs.node_specs`, so
+``ros2 launch`` and the tests start the same nodes with the same parameter files in the same order.
+launch and launch_ros are imported only here (a ROS 2 Jazzy install has them; PyPI has no wheel).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from exo_bringup.launch_specs import launch_arguments, node_specs
+
+
+def node_actions(configuration: str, context: Any) -> list[Any]:
+    """The ``Node`` actions for the launch arguments as ``context`` holds them."""
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    values = {a.name: LaunchConfiguration(a.name).perform(context)
+              for a in launch_arguments(configuration)}
+    return [Node(package=s.package, executable=s.executable, name=s.name,
+                 parameters=list(s.parameters), output='screen')
+            for s in node_specs(configuration, **values)]
+
+
+def launch_description(configuration: str) -> Any:
+    """``LaunchDescription``: the declared arguments, then the nodes (resolved at launch)."""
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
+    return LaunchDescription([
+        *[DeclareLaunchArgument(a.name, default_value=a.default, description=a.description)
+          for a in launch_arguments(configuration)],
+        OpaqueFunction(function=lambda context: node_actions(configuration, context)),
+    ])

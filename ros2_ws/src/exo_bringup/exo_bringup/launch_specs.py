@@ -1,0 +1,251 @@
+# SPDX-License-Identifier: Apache-2.0
+"""What each launch file starts, as plain data: one source for ``ros2 launch`` and its tests.
+
+Every ``launch/<configuration>.launch.py`` declares :func:`launch_arguments` and turns the
+:class:`NodeSpec` list of :func:`node_specs` into launch_ros ``Node`` actions
+(:mod:`exo_bringup.launch_actions`). This module imports neither launch nor rclpy, so the tests
+here (where no launch wheel exists) start exactly the processes ``ros2 launch`` would:
+``<install>/lib/<pkg>/<exe> --ros-args -r __node:=<name> --params-file <file> ...`` with one
+``--params-file`` per entry of :attr:`NodeSpec.parameters`, in order (:func:`ros_arguments`).
+
+=============  ====================================================================  =========
+configuration   nodes                                                                 files
+=============  ====================================================================  =========
+ankle_sim       ankle_plant, torque_profile, torque_loop                              ankle_demo
+ankle_drive     canopen_drive, torque_profile, torque_loop                            ankle_drive
+hilo_sim        ankle_sim + respirometer_sim, metabolic_estimator, hilo_optimizer     + hilo
+hilo_drive      ankle_drive + respirometer_sim, metabolic_estimator, hilo_optimizer   + hilo
+arm             arm_plant, arm_controller                                             arm
+knee_ankle      knee_ankle_leg, torque_profile (generator energy_shaping)             knee_ankle
+hip             hip_leg, torque_profile (generator admittance)                        hip
+=============  ====================================================================  =========
+
+plus ``recorder`` when ``bag`` names a folder. Each node gets, in this order: the
+configuration's parameter files (``config/*.yaml``, rcl format), a dict of the launch arguments
+that concern it (``mode: realtime``, ``rate_hz``, ``controller``, ...) and last the safety file
+(``safety_file``, default the packaged ``config/safety_<device>.yaml``), so nothing before it
+can change a limit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import pathlib
+from typing import Any
+
+#: ankle, arm and leg topics the recorder writes in each configuration ('' = its ankle default)
+_ANKLE_EXTRA_TOPICS = ('/exo/drive/state:exo_msgs/msg/DriveState',)
+_HILO_TOPICS = ('/metabolic/breath:exo_msgs/msg/BreathSample',
+                '/metabolic/estimate:exo_msgs/msg/MetabolicEstimate',
+                '/metabolic/optimizer_status:exo_msgs/msg/OptimizerStatus',
+                '/metabolic/condition:std_msgs/msg/String')
+_ANKLE_TOPICS = ('/exo/sensors', '/exo/ground_truth', '/exo/torque_setpoint',
+                 '/exo/motor_command', '/exo/gait_phase', '/exo/stride_summary',
+                 '/exo/plant/faults', '/exo/high_level/faults', '/exo/low_level/faults')
+_ARM_TOPICS = ('/arm/state:exo_msgs/msg/ArmState', '/arm/human_force:exo_msgs/msg/HumanForce',
+               '/arm/command:exo_msgs/msg/ArmCommand',
+               '/arm/controller_state:exo_msgs/msg/ArmState',
+               '/arm/plant/faults:exo_msgs/msg/FaultStatus',
+               '/arm/controller/faults:exo_msgs/msg/FaultStatus',
+               '/arm/drive/state:exo_msgs/msg/DriveState')
+_LEG_TOPICS = ('/exo/torque_setpoint', '/exo/leg/faults:exo_msgs/msg/FaultStatus',
+               '/exo/high_level/faults', '/exo/drive/state:exo_msgs/msg/DriveState')
+
+
+@dataclasses.dataclass(frozen=True)
+class LaunchArgument:
+    """A ``DeclareLaunchArgument``: name, default (a string, as launch holds it), description."""
+
+    name: str
+    default: str
+    description: str
+
+
+@dataclasses.dataclass(frozen=True)
+class NodeSpec:
+    """One launch_ros ``Node(package, executable, name, parameters=[...])``.
+
+    ``parameters`` entries are parameter file paths or dicts of (dotted) names to values,
+    applied in order (a later entry wins).
+    """
+
+    package: str
+    executable: str
+    name: str
+    parameters: tuple[str | dict[str, Any], ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Configuration:
+    """The fixed part of a launch file: its device, nodes, parameter files and bag topics."""
+
+    device: str                  # safety file: config/safety_<device>.yaml
+    files: tuple[str, ...]       # config/ files, passed to every node in order
+    plant: tuple[str, str]       # (package, executable) of the drive-boundary node
+    nodes: tuple[tuple[str, str], ...]  # the other (package, executable)s
+    topics: tuple[str, ...]      # recorder topics ('' entries skipped); () = recorder default
+    arguments: tuple[str, ...]   # launch arguments beyond bag, rate and safety_file
+
+
+_ANKLE = (('exo_high_level', 'torque_profile'), ('exo_low_level', 'torque_loop'))
+_HILO = (('exo_metabolic', 'respirometer_sim'), ('exo_metabolic', 'metabolic_estimator'),
+         ('exo_metabolic', 'hilo_optimizer'))
+_DRIVE_ARGS = ('interface', 'channel', 'simulate')
+
+CONFIGURATIONS: dict[str, Configuration] = {
+    'ankle_sim': Configuration('ankle', ('ankle_demo.yaml',), ('exo_plant_sim', 'ankle_plant'),
+                               _ANKLE, _ANKLE_TOPICS + _ANKLE_EXTRA_TOPICS,
+                               ('controller', 'generator')),
+    'ankle_drive': Configuration('ankle', ('ankle_drive.yaml',),
+                                 ('exo_plant_sim', 'canopen_drive'), _ANKLE,
+                                 _ANKLE_TOPICS[:1] + _ANKLE_TOPICS[2:] + _ANKLE_EXTRA_TOPICS,
+                                 ('controller', 'generator', *_DRIVE_ARGS)),
+    'hilo_sim': Configuration('ankle', ('ankle_demo.yaml', 'hilo.yaml'),
+                              ('exo_plant_sim', 'ankle_plant'), _ANKLE + _HILO,
+                              _ANKLE_TOPICS + _ANKLE_EXTRA_TOPICS + _HILO_TOPICS,
+                              ('controller',)),
+    'hilo_drive': Configuration('ankle', ('ankle_drive.yaml', 'hilo.yaml'),
+                                ('exo_plant_sim', 'canopen_drive'), _ANKLE + _HILO,
+                                _ANKLE_TOPICS[:1] + _ANKLE_TOPICS[2:] + _ANKLE_EXTRA_TOPICS
+                                + _HILO_TOPICS, ('controller', *_DRIVE_ARGS)),
+    'arm': Configuration('arm', ('arm.yaml',), ('exo_plant_sim', 'arm_plant'),
+                         (('exo_low_level', 'arm_controller'),), _ARM_TOPICS, ()),
+    'knee_ankle': Configuration('leg', ('knee_ankle.yaml',), ('exo_plant_sim', 'knee_ankle_leg'),
+                                (('exo_high_level', 'torque_profile'),),
+                                ('/exo/knee_ankle_sensors:exo_msgs/msg/KneeAnkleSensors',
+                                 *_LEG_TOPICS), ('generator',)),
+    'hip': Configuration('leg', ('hip.yaml',), ('exo_plant_sim', 'hip_leg'),
+                         (('exo_high_level', 'torque_profile'),),
+                         ('/exo/hip_sensors:exo_msgs/msg/HipSensors', *_LEG_TOPICS),
+                         ('generator',)),
+}
+
+_ARGUMENTS: dict[str, tuple[str, str]] = {
+    'bag': ('', 'bag folder to record every topic of the configuration to (empty: no recorder)'),
+    'rate': ('500.0', 'control loop rate, Hz (thesis ch. 4.2.1: 500 Hz)'),
+    'safety_file': ('', 'launch-time safety file, rcl format (empty: the packaged '
+                        'config/safety_<device>.yaml)'),
+    'controller': ('pd', 'torque_loop controller (pd, pd_edg, pd_pec, pid, pd_model, pas, lrn, '
+                         'lrn_pd, pd_dlrn, lrn_velocity, lrn_only)'),
+    'generator': ('', "torque_profile generator (empty: the configuration file's)"),
+    'interface': ('socketcan', 'python-can interface of the CAN bus'),
+    'channel': ('can0', 'python-can channel of the CAN bus'),
+    'simulate': ('false', 'true: simulated CANopen slaves on a virtual bus (tests, no hardware)'),
+}
+
+
+def config_dir() -> pathlib.Path:
+    """The installed ``share/exo_bringup/config`` (AMENT_PREFIX_PATH), or the source tree's."""
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidate = pathlib.Path(prefix, 'share', 'exo_bringup', 'config')
+        if prefix and candidate.is_dir():
+            return candidate
+    return pathlib.Path(__file__).resolve().parents[1] / 'config'
+
+
+def default_safety_file(device: str) -> str:
+    return str(config_dir() / f'safety_{device}.yaml')
+
+
+def launch_arguments(configuration: str) -> list[LaunchArgument]:
+    """The ``DeclareLaunchArgument``s of a configuration's launch file."""
+    conf = _configuration(configuration)
+    names = ('bag', 'rate', 'safety_file', *conf.arguments)
+    return [LaunchArgument(name, *_ARGUMENTS[name]) for name in names]
+
+
+def _configuration(name: str) -> Configuration:
+    if name not in CONFIGURATIONS:
+        raise ValueError(f'configuration must be one of {sorted(CONFIGURATIONS)}, got {name!r}')
+    return CONFIGURATIONS[name]
+
+
+def _rate_hz(text: str) -> float:
+    try:
+        rate = float(text)
+    except ValueError:
+        raise ValueError(f'rate must be a number in Hz, got {text!r}') from None
+    if not (math.isfinite(rate) and 10.0 <= rate <= 2000.0):
+        raise ValueError(f'rate must be within 10..2000 Hz, got {text!r}')
+    return rate
+
+
+def _flag(name: str, text: str) -> bool:
+    value = text.strip().lower()
+    if value not in ('true', 'false'):
+        raise ValueError(f'{name} must be true or false, got {text!r}')
+    return value == 'true'
+
+
+def node_specs(configuration: str, **arguments: str) -> list[NodeSpec]:
+    """The nodes of ``configuration`` for the given launch argument values (strings).
+
+    Unset arguments take the defaults of :func:`launch_arguments`; an unknown argument or a bad
+    value raises ValueError with the value.
+    """
+    conf = _configuration(configuration)
+    declared = {a.name: a.default for a in launch_arguments(configuration)}
+    unknown = set(arguments) - set(declared)
+    if unknown:
+        raise ValueError(f'{configuration}: unknown launch arguments {sorted(unknown)}; '
+                         f'expected {", ".join(declared)}')
+    args = {**declared, **arguments}
+    rate_hz = _rate_hz(args['rate'])
+    safety = args['safety_file'] or default_safety_file(conf.device)
+    files = [str(config_dir() / name) for name in conf.files]
+
+    def spec(package: str, executable: str, overrides: dict[str, Any]) -> NodeSpec:
+        params: list[str | dict[str, Any]] = [*files]
+        if overrides:
+            params.append(overrides)
+        params.append(safety)
+        return NodeSpec(package, executable, executable, tuple(params))
+
+    plant_pkg, plant_exe = conf.plant
+    plant: dict[str, Any] = {'rate_hz': rate_hz}
+    if plant_exe == 'canopen_drive':
+        plant.update(interface=args['interface'], channel=args['channel'],
+                     simulate=_flag('simulate', args['simulate']))
+    else:
+        plant['mode'] = 'realtime'
+    specs = [spec(plant_pkg, plant_exe, plant)]
+    for package, executable in conf.nodes:
+        overrides: dict[str, Any] = {}
+        if executable in ('torque_profile', 'torque_loop', 'arm_controller', 'respirometer_sim'):
+            overrides['rate_hz'] = rate_hz
+        if executable == 'torque_loop':
+            overrides['controller'] = args['controller']
+        if executable == 'torque_profile' and args.get('generator'):
+            overrides['generator'] = args['generator']
+        specs.append(spec(package, executable, overrides))
+    if args['bag']:
+        recorder: dict[str, Any] = {'output': args['bag']}
+        if conf.topics:
+            recorder['topics'] = list(conf.topics)
+        specs.append(NodeSpec('exo_bringup', 'recorder', 'recorder', (recorder,)))
+    return specs
+
+
+def dict_parameter_file(params: dict[str, Any]) -> dict[str, Any]:
+    """The YAML mapping launch_ros writes for a dict entry of ``parameters=[...]``.
+
+    launch_ros (``Node._create_params_file_from_dict``) keys it by the fully qualified node name
+    when name and namespace are both given, else by ``/**``. The launch files here give no
+    namespace (every topic is absolute), so it is ``{'/**': {'ros__parameters': params}}``.
+    """
+    return {'/**': {'ros__parameters': dict(params)}}
+
+
+def ros_arguments(spec: NodeSpec, dict_file: Any) -> list[str]:
+    """The command line launch_ros builds: ``--ros-args -r __node:=NAME --params-file F ...``.
+
+    ``dict_file(spec, params) -> path`` writes a dict entry as :func:`dict_parameter_file` and
+    returns the file's path.
+    """
+    out = ['--ros-args', '-r', f'__node:={spec.name}']
+    for entry in spec.parameters:
+        path = dict_file(spec, entry) if isinstance(entry, dict) else entry
+        out += ['--params-file', str(path)]
+    return out
