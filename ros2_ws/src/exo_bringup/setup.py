@@ -25,8 +25,8 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'recorder = exo_bringup.nodes.recorder:main',
-            'graph = exo_bringup.graph:main'
+            'recorder = exo_bringup.entry:recorder',
+            'graph = exo_bringup.entry:graph'
         ],
     },
 )

@@ -22,7 +22,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'torque_profile = exo_high_level.nodes.torque_profile:main'
+            'torque_profile = exo_high_level.entry:torque_profile'
         ],
     },
 )

@@ -22,8 +22,8 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'torque_loop = exo_low_level.nodes.torque_loop:main',
-            'arm_controller = exo_low_level.nodes.arm_controller:main',
+            'torque_loop = exo_low_level.entry:torque_loop',
+            'arm_controller = exo_low_level.entry:arm_controller',
         ],
     },
 )

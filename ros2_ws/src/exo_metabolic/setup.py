@@ -22,9 +22,9 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'metabolic_estimator = exo_metabolic.nodes.metabolic_estimator:main',
-            'hilo_optimizer = exo_metabolic.nodes.hilo_optimizer:main',
-            'respirometer_sim = exo_metabolic.nodes.respirometer_sim:main',
+            'metabolic_estimator = exo_metabolic.entry:metabolic_estimator',
+            'hilo_optimizer = exo_metabolic.entry:hilo_optimizer',
+            'respirometer_sim = exo_metabolic.entry:respirometer_sim',
         ],
     },
 )

@@ -23,11 +23,11 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'ankle_plant = exo_plant_sim.nodes.ankle_plant:main',
-            'canopen_drive = exo_plant_sim.nodes.canopen_drive:main',
-            'arm_plant = exo_plant_sim.nodes.arm_plant:main',
-            'knee_ankle_leg = exo_plant_sim.nodes.leg_plant:main_knee_ankle',
-            'hip_leg = exo_plant_sim.nodes.leg_plant:main_hip',
+            'ankle_plant = exo_plant_sim.entry:ankle_plant',
+            'canopen_drive = exo_plant_sim.entry:canopen_drive',
+            'arm_plant = exo_plant_sim.entry:arm_plant',
+            'knee_ankle_leg = exo_plant_sim.entry:knee_ankle_leg',
+            'hip_leg = exo_plant_sim.entry:hip_leg',
         ],
     },
 )

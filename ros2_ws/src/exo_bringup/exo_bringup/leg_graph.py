@@ -160,7 +160,7 @@ class LegGraphRunner:
                 'autostart': False, **(plant_params or {})}))
             self.probe = Node('leg_probe', context=context)
             sensor_type = KneeAnkleSensors if config == 'knee_ankle' else HipSensors
-            from exo_plant_sim.nodes.leg_plant import CONTROL_QOS
+            from exo_safety.runtime import CONTROL_QOS
             self.probe.create_subscription(sensor_type, spec['topic'], self._on_sensor,
                                            CONTROL_QOS)
             self.probe.create_subscription(TorqueSetpoint, '/exo/torque_setpoint',
@@ -196,6 +196,10 @@ class LegGraphRunner:
                 raise GraphError('leg graph not connected after 10 s')
             self.executor.spin_once(timeout_sec=0.01)
         t0 = time.monotonic()
+        from exo_safety.drive_client import arm_drive
+        ok, text = arm_drive(self.probe, self.executor, '/exo')
+        if not ok:
+            raise GraphError(f'the leg drive refused to arm: {text}')
         self.plant.kick()
         last, last_t = -1, time.monotonic()
         while len(self.setpoints['tick']) < ticks:

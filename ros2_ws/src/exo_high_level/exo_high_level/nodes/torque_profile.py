@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -32,11 +31,8 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from exo_high_level.core.gait_phase import EVENT_NONE, GaitPhase, GaitPhaseParams
 from exo_high_level.core.joint_profile import JointSetpointOut, JointTorqueProfile
@@ -50,11 +46,8 @@ from exo_high_level.core.registry import (
 from exo_high_level.core.types import TorqueGenerator
 from exo_msgs.msg import AnkleSensors, FaultStatus, HipSensors, KneeAnkleSensors, TorqueSetpoint
 from exo_msgs.msg import GaitPhase as GaitPhaseMsg
-
-CONTROL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-# writer history of the loop-rate streams: 1 s at 1 kHz, so a reliable subscriber that stalls
-# (the recorder during a flush, a VM pause) gets every sample; subscriptions keep CONTROL_QOS
-STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+from exo_safety.drive import declare_safety_parameters
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, run_node
 
 
 class TorqueProfileNode(Node):
@@ -67,8 +60,13 @@ class TorqueProfileNode(Node):
         self.declare_parameter('rate_hz', 500.0, ParameterDescriptor(
             description='sensor sample rate; dt = (tick difference) / rate_hz', read_only=True,
             floating_point_range=[FloatingPointRange(from_value=10.0, to_value=5000.0)]))
-        self.declare_parameter('max_torque_nm', 60.0, ParameterDescriptor(
-            description='safety cap on the desired torque, N m',
+        # the hard cap comes from the launch-time safety file (read-only); the run-time cap
+        # max_torque_nm may be lowered and raised again, never above it
+        self.safety = declare_safety_parameters(self, 'ankle', ('safety.max_desired_torque_nm',))
+        self.hard_max_torque_nm = float(self.safety['safety.max_desired_torque_nm'])
+        self.declare_parameter('max_torque_nm', min(60.0, self.hard_max_torque_nm),
+                               ParameterDescriptor(
+            description='cap on the desired torque, N m (<= safety.max_desired_torque_nm)',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=150.0)]))
         for gid in ALL_GENERATOR_IDS:
             for name, default, lo, hi, text in param_specs(gid):
@@ -94,6 +92,9 @@ class TorqueProfileNode(Node):
             name: self.get_parameter(f'gait.{name}').value for name in gait_defaults}))
         self.kind = input_kind(gid)
         max_torque = self.get_parameter('max_torque_nm').value
+        if max_torque > self.hard_max_torque_nm:
+            raise ValueError(f'max_torque_nm {max_torque!r} exceeds the safety file limit '
+                             f'safety.max_desired_torque_nm = {self.hard_max_torque_nm!r}')
         self.core: TorqueProfile | JointTorqueProfile
         if self.kind == 'ankle':
             self.core = TorqueProfile(gait, self._build(gid, {}), max_torque)
@@ -104,7 +105,7 @@ class TorqueProfileNode(Node):
         self._setpoint_pub = self.create_publisher(TorqueSetpoint, '/exo/torque_setpoint',
                                                    STREAM_QOS)
         self._phase_pub = self.create_publisher(GaitPhaseMsg, '/exo/gait_phase', STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/high_level/faults', 10)
+        self._fault_pub = self.create_publisher(FaultStatus, '/exo/high_level/faults', EVENT_QOS)
         if self.kind == 'ankle':
             self.create_subscription(AnkleSensors, '/exo/sensors', self._on_sensors, CONTROL_QOS)
         elif self.kind == 'knee_ankle':
@@ -127,6 +128,12 @@ class TorqueProfileNode(Node):
         for p in params:
             if p.type_ == ParameterType.PARAMETER_NOT_SET:
                 return SetParametersResult(successful=False, reason=f'{p.name} cannot be unset')
+        if 'max_torque_nm' in changes and not (
+                0.0 <= float(changes['max_torque_nm']) <= self.hard_max_torque_nm):
+            return SetParametersResult(
+                successful=False,
+                reason=f"max_torque_nm {changes['max_torque_nm']!r} refused: the safety file "
+                       f'limit is safety.max_desired_torque_nm = {self.hard_max_torque_nm!r}')
         gid = changes.get('generator', self.get_parameter('generator').value)
         if gid not in ALL_GENERATOR_IDS:
             return SetParametersResult(
@@ -222,27 +229,8 @@ class TorqueProfileNode(Node):
             self._fault_pub.publish(fault)
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TorqueProfileNode()
-        # EventsExecutor (C++ event queue): far less CPU per message than the
-        # SingleThreadedExecutor; spin_once in a loop (its spin() ignores SIGINT in Jazzy)
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # the context was shut down (SIGINT) while the node was still starting: a clean stop
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    return run_node(TorqueProfileNode, args, errors=(ValueError,))
 
 
 if __name__ == '__main__':

@@ -46,8 +46,8 @@ from exo_low_level.arm.controller import (
 )
 from exo_low_level.arm.models import NOMINAL_MODELS
 from exo_low_level.arm.trajectory import CircleTrajectory, QuinticLine
-from exo_low_level.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
 from exo_msgs.msg import ArmCommand, ArmState, FaultStatus, HumanForce
+from exo_safety.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
 
 CONTROLLER_ID = 'region_passivity'
 

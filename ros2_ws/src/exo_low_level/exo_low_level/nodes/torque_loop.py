@@ -21,6 +21,17 @@ when a whole watchdog period passed without a sensor sample, i.e. between
 ``sensor_timeout_ticks`` and twice that many periods after the last one. The controller is
 chosen by ``controller`` and is switched at the next heel strike; gains are
 ``<controller>.<name>`` parameters, validated.
+
+Safety (the drive boundary downstream enforces its own limits too, :mod:`exo_safety.drive`):
+the limits of the launch-time safety file are read-only ``safety.*`` parameters, and the run-time
+settings they bound (``max_motor_velocity_rad_s``, ``max_torque_nm``, ``*_timeout_ticks``) are
+refused above them with the reason; the desired torque is clamped to
+``safety.max_desired_torque_nm``; a sensor sample outside the physical ranges gets a zero
+command (FAULT_IMPLAUSIBLE_MEASUREMENT) and never reaches the controller; a sensor tick that
+restarts, goes backwards or jumps more than ``safety.max_sensor_tick_jump`` raises
+FAULT_SENSOR_TICK_JUMP and the loop answers zero until ``/exo/low_level/reset``. The e-stop
+service also publishes ``/exo/estop``, so the drive latches the stop whatever happens to this
+node afterwards.
 """
 
 from __future__ import annotations
@@ -35,6 +46,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from exo_low_level.core.learning import learning_diverged_count
@@ -43,8 +55,11 @@ from exo_low_level.core.registry import CONTROLLER_IDS, make_loop_controller, pa
 from exo_low_level.core.swing import SwingParams
 from exo_low_level.core.torque_loop import TorqueLoop, TorqueLoopParams
 from exo_low_level.core.types import LowLevelSample, TorqueController
-from exo_low_level.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
 from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand, StrideSummary, TorqueSetpoint
+from exo_safety.drive import declare_safety_parameters
+from exo_safety.guard import DriveGuard
+from exo_safety.limits import ankle_guard_limits
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
 
 # (name, default, min, max, description) of the loop parameters
 _LOOP_PARAMS = (
@@ -81,6 +96,21 @@ class TorqueLoopNode(FaultLatch, Node):
             integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
         for name, default, lo, hi, text in _LOOP_PARAMS:
             self.declare_parameter(name, default, _float_descriptor(lo, hi, text))
+        self.safety = declare_safety_parameters(self, 'ankle')
+        # the guard's measurement ranges judge every received sample (never armed: only used
+        # for check_measurements)
+        self._plausibility = DriveGuard(ankle_guard_limits(self.safety))
+        self._bounded = {
+            'max_motor_velocity_rad_s': float(self.safety['safety.max_motor_velocity_rad_s']),
+            'max_torque_nm': float(self.safety['safety.max_torque_nm']),
+            'setpoint_timeout_ticks': int(self.safety['safety.max_timeout_ticks']),
+            'sensor_timeout_ticks': int(self.safety['safety.max_timeout_ticks'])}
+        self.max_desired_torque_nm = float(self.safety['safety.max_desired_torque_nm'])
+        self.max_tick_jump = int(self.safety['safety.max_sensor_tick_jump'])
+        refused = self._beyond_limits({name: self.get_parameter(name).value
+                                       for name in self._bounded})
+        if refused:
+            raise ValueError(refused)
         for cid in CONTROLLER_IDS:
             for name, default, lo, hi, text in param_specs(cid, include_loop_coupled=False):
                 self.declare_parameter(f'{cid}.{name}', default, _float_descriptor(lo, hi, text)
@@ -98,12 +128,13 @@ class TorqueLoopNode(FaultLatch, Node):
         self._cmd_pub = self.create_publisher(MotorCommand, '/exo/motor_command', STREAM_QOS)
         self._stride_pub = self.create_publisher(StrideSummary, '/exo/stride_summary',
                                                  STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/low_level/faults', 10)
+        self._fault_pub = self.create_publisher(FaultStatus, '/exo/low_level/faults', EVENT_QOS)
         self.create_subscription(AnkleSensors, '/exo/sensors', self._on_sensors, CONTROL_QOS)
         self.create_subscription(TorqueSetpoint, '/exo/torque_setpoint', self._on_setpoint,
                                  CONTROL_QOS)
         self.create_service(Trigger, '/exo/low_level/estop', self._on_estop)
         self.create_service(Trigger, '/exo/low_level/reset', self._on_reset)
+        self._estop_pub = self.create_publisher(String, '/exo/estop', EVENT_QOS)
 
         self._sensors: dict[int, AnkleSensors] = {}
         self._setpoints: dict[int, TorqueSetpoint] = {}
@@ -121,8 +152,13 @@ class TorqueLoopNode(FaultLatch, Node):
         self.commands = 0
         self.stale_count = 0
         self.nonfinite_count = 0
+        self.implausible_count = 0
+        self.clamped_setpoints = 0
+        self.tick_faults = 0
+        self.desynchronized = False
         self._watchdog = self.create_timer(self.dt_s * self._sensor_timeout_ticks,
                                            self._on_watchdog)
+        # periodic status in node time (sim time in lockstep: use_sim_time)
         self.create_timer(1.0, self._publish_faults)
 
     # -- parameters ----------------------------------------------------------------------------
@@ -141,8 +177,20 @@ class TorqueLoopNode(FaultLatch, Node):
         return make_loop_controller(cid, self.dt_s, float(self._value('t_s', changes)),
                                     **overrides)
 
+    def _beyond_limits(self, values: dict[str, object]) -> str:
+        """The reason a setting exceeds its safety-file limit ('' if none does)."""
+        for name, value in values.items():
+            limit = self._bounded.get(name)
+            if limit is not None and isinstance(value, (int, float)) and value > limit:
+                return (f'{name} {value!r} refused: above the safety file limit {limit!r} '
+                        '(limits are set at launch and cannot be raised)')
+        return ''
+
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
+        refused = self._beyond_limits(changes)
+        if refused:
+            return SetParametersResult(successful=False, reason=refused)
         cid = changes.get('controller', self.get_parameter('controller').value)
         if cid not in CONTROLLER_IDS:
             return SetParametersResult(
@@ -175,15 +223,25 @@ class TorqueLoopNode(FaultLatch, Node):
     # -- services ------------------------------------------------------------------------------
     def _on_estop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self.core.estop = True
+        # the drive latches it too: a restart of this node does not release the motor
+        self._estop_pub.publish(String(data='torque_loop e-stop service'))
         self._raise(FaultStatus.FAULT_ESTOP, 'e-stop engaged: motor stopped (latched)')
         response.success = True
-        response.message = 'e-stop engaged; call /exo/low_level/reset to clear'
+        response.message = ('e-stop engaged (here and at the drive); call /exo/low_level/reset '
+                            'and /exo/drive/reset, then /exo/drive/arm')
         return response
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         cleared = self.latched_flags
         self.core.estop = False
         self.latched_flags = 0
+        if self.desynchronized:  # resynchronize on the next sample
+            self.desynchronized = False
+            self._last_sensor_tick = -1
+            self._last_commanded_tick = -1
+            self._latest_setpoint_tick = -1
+            self._sensors.clear()
+            self._setpoints.clear()
         self.get_logger().warning(f'faults reset by request (were 0x{cleared:x})')
         self._publish_faults()
         response.success = True
@@ -191,8 +249,34 @@ class TorqueLoopNode(FaultLatch, Node):
         return response
 
     # -- data flow -----------------------------------------------------------------------------
+    def _zero_command(self, tick: int, flags: int, header: object = None) -> None:
+        cmd = MotorCommand()
+        if header is not None:
+            cmd.header = header
+        else:
+            cmd.header.stamp = self.get_clock().now().to_msg()
+        cmd.tick = tick
+        cmd.controller = self.core.controller.controller_id
+        cmd.fault_flags = flags
+        self._cmd_pub.publish(cmd)
+        self.commands += 1
+
     def _on_sensors(self, msg: AnkleSensors) -> None:
         self._sensors_since_watchdog += 1
+        last = self._last_sensor_tick
+        if self.desynchronized:
+            self._zero_command(msg.tick, FaultStatus.FAULT_SENSOR_TICK_JUMP, msg.header)
+            return
+        if last >= 0 and msg.tick == last:
+            return  # a duplicate sample: answered already
+        if last >= 0 and (msg.tick < last or msg.tick > last + self.max_tick_jump):
+            self.tick_faults += 1
+            self.desynchronized = True
+            self._raise(FaultStatus.FAULT_SENSOR_TICK_JUMP,
+                        f'sensor tick {msg.tick} after {last}: the driver restarted or the '
+                        'stream jumped; zero commands until /exo/low_level/reset')
+            self._zero_command(msg.tick, FaultStatus.FAULT_SENSOR_TICK_JUMP, msg.header)
+            return
         self._last_sensor_tick = msg.tick
         self._sensors[msg.tick] = msg
         if msg.tick in self._setpoints:
@@ -237,7 +321,21 @@ class TorqueLoopNode(FaultLatch, Node):
             setpoint = self._setpoints.get(self._latest_setpoint_tick)
             self.stale_count += 1
         self._last_commanded_tick = tick
+        flag, text = self._plausibility.check_measurements((
+            sensors.ankle_angle_rad, sensors.ankle_velocity_rad_s, sensors.pulley_angle_rad,
+            sensors.pulley_velocity_rad_s, sensors.motor_velocity_rad_s, sensors.torque_nm))
+        if flag:  # never fed to the controller (its learned state stays clean)
+            self.implausible_count += 1
+            self._raise(flag, f'tick {tick}: {text}: zero command')
+            self._zero_command(tick, flag, sensors.header)
+            return
         desired = 0.0 if stale else setpoint.desired_torque_nm
+        cap = self.max_desired_torque_nm
+        if abs(desired) > cap:  # NaN passes through: the core rejects it
+            self.clamped_setpoints += 1
+            self._raise(FaultStatus.FAULT_TORQUE_LIMIT,
+                        f'tick {tick}: desired torque {desired!r} clamped to +-{cap} N m')
+            desired = cap if desired > 0 else -cap
         stride_index = setpoint.stride_index if setpoint is not None else 0
         sample = LowLevelSample(
             tick=tick, torque_nm=sensors.torque_nm, desired_torque_nm=desired,
@@ -318,13 +416,14 @@ class TorqueLoopNode(FaultLatch, Node):
         msg.estop = self.core.estop
         msg.nonfinite_rejected_count = self.core.nonfinite_count
         msg.stale_count = self.stale_count
-        msg.out_of_range_count = self.core.torque_limit_count
+        msg.out_of_range_count = (self.core.torque_limit_count + self.implausible_count
+                                  + self.clamped_setpoints + self.tick_faults)
         msg.message = text
         self._fault_pub.publish(msg)
 
 
-def main(args: list[str] | None = None) -> None:
-    run_node(TorqueLoopNode, args)
+def main(args: list[str] | None = None) -> int:
+    return run_node(TorqueLoopNode, args, errors=(ValueError,))
 
 
 if __name__ == '__main__':

@@ -7,9 +7,16 @@ Topics:
     ``/exo/plant/faults`` (exo_msgs/FaultStatus), and ``/clock`` in lockstep mode;
     subscribes ``/exo/motor_command`` (exo_msgs/MotorCommand).
 
-Modes (DESIGN.md):
-    ``realtime``: a timer at ``rate_hz`` steps the plant with the latest command (zero-order
-    hold); a command older than ``command_timeout_ticks`` stops the motor (FAULT_STALE_COMMAND).
+Drive boundary (:mod:`exo_safety.drive`): the plant moves its motor only when armed
+(``/exo/drive/arm``; it starts disarmed), within the read-only ``safety.*`` limits of the
+launch-time safety file; every command is judged by its receive time (never its tick field),
+its tick must answer a sample this node published, and an implausible measurement or the loss of
+the command stream latches a protective stop that only ``/exo/drive/reset`` plus arm clears.
+
+Modes (docs/architecture.md):
+    ``realtime``: a timer at ``rate_hz`` steps the plant with the latest accepted command
+    (zero-order hold); no accepted command for ``safety.command_timeout_s`` of wall time latches
+    a protective stop (FAULT_STALE_COMMAND).
     (A dedicated thread sleeping to absolute deadlines instead of the rclpy timer was measured
     and did not help: exo_bringup/doc/performance.md.)
     ``lockstep``: the plant publishes tick k and steps only when the command for tick k arrives;
@@ -35,7 +42,6 @@ from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
-    SetParametersResult,
 )
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -44,7 +50,9 @@ from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand, PlantGroundTru
 from exo_plant_sim.core.human_gait import GaitParams
 from exo_plant_sim.core.interface import AnkleDevice, SensorSample
 from exo_plant_sim.core.simple_plant import SimpleAnklePlant, SimplePlantParams
-from exo_plant_sim.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
+from exo_safety.drive import DriveSafety
+from exo_safety.limits import SafetyFileError, ankle_guard_limits
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
 
 # (name, default, min, max, description) of the simple plant's physical constants
 _PLANT_PARAMS = (
@@ -80,9 +88,10 @@ def _full_defaults() -> dict[str, object]:
     return {f.name: getattr(defaults, f.name) for f in dataclasses.fields(AnklePlantParams)}
 
 
-def stamp_of(time_s: float) -> Time:
-    """builtin_interfaces/Time of a simulation time in seconds (exact integer nanoseconds)."""
-    ns = int(round(time_s * 1e9))
+def stamp_of(time_s: float, epoch_ns: int = 0) -> Time:
+    """builtin_interfaces/Time of a simulation time in seconds (exact integer nanoseconds),
+    counted from ``epoch_ns`` (the wall-clock start of a lockstep run, so bags show the date)."""
+    ns = int(round(time_s * 1e9)) + epoch_ns
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
@@ -98,9 +107,11 @@ class AnklePlantNode(FaultLatch, Node):
         self.declare_parameter('seed', 0, ParameterDescriptor(
             description='seed of the plant random generator', read_only=True,
             integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter('command_timeout_ticks', 3, ParameterDescriptor(
-            description='realtime watchdog: ticks without a fresh command before motor stop',
-            integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
+        self.declare_parameter('sim_epoch_ns', 0, ParameterDescriptor(
+            description='lockstep: wall-clock time (ns since 1970) of sim time 0, so bags '
+                        'show the real date (the graph runner sets the run start)',
+            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**62,
+                                                        step=1)]))
         self.declare_parameter('lockstep_timeout_s', 1.0, _float_param(
             'lockstep_timeout_s', 0.01, 60.0, 'lockstep: wall time to wait for a command', False))
         self.declare_parameter('autostart', True, ParameterDescriptor(
@@ -136,7 +147,7 @@ class AnklePlantNode(FaultLatch, Node):
             raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
         self.dt_s = 1.0 / gp('rate_hz').value
         self.publish_ground_truth = bool(gp('publish_ground_truth').value)
-        self._command_timeout_ticks = int(gp('command_timeout_ticks').value)
+        self.epoch_ns = int(gp('sim_epoch_ns').value)
         self.seed = int(gp('seed').value)
         if device is None and model == 'full':
             from exo_plant_sim.core.ankle_plant import AnklePlant, AnklePlantParams
@@ -156,7 +167,7 @@ class AnklePlantNode(FaultLatch, Node):
         self._truth_pub = (self.create_publisher(PlantGroundTruth, '/exo/ground_truth',
                                                  STREAM_QOS)
                            if self.publish_ground_truth else None)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', 10)
+        self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', EVENT_QOS)
         self._clock_pub = (self.create_publisher(Clock, '/clock', STREAM_QOS)
                            if self.mode == 'lockstep' else None)
         self.create_subscription(MotorCommand, '/exo/motor_command', self._on_command, CONTROL_QOS)
@@ -164,15 +175,16 @@ class AnklePlantNode(FaultLatch, Node):
         self.sample: SensorSample = self.device.start()
         self.stopped = False
         self.started = False
-        self.latest_command_rad_s = 0.0
-        self.latest_command_tick = -1
+        self.latched_flags = 0
+        self.lockstep_timeouts = 0
+        self.safety = DriveSafety(self, 'ankle', '/exo', ankle_guard_limits,
+                                  lockstep=self.mode == 'lockstep', stamp=self._now_stamp)
         self.stale_count = 0
         self.lockstep_timeouts = 0
         self.rejected_commands = 0
         self.ignored_commands = 0
-        self.latched_flags = 0
         self._wait_since = time.monotonic()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._status_every = max(1, int(round(1.0 / self.dt_s)))  # 1 s of sim time
         if self.mode == 'lockstep':
             self._kick_timer = (self.create_timer(0.02, self._try_autostart)
                                 if gp('autostart').value else None)
@@ -181,13 +193,24 @@ class AnklePlantNode(FaultLatch, Node):
             self.started = True
             self._publish_sample()
             self.create_timer(self.dt_s, self._on_realtime_tick)
-        self.create_timer(1.0, self._publish_faults)
+            # periodic status in the node's own time (wall time in real time); in lockstep it
+            # goes out every second of sim time from the tick loop (_publish_sample)
+            self.create_timer(1.0, self._publish_status)
 
-    def _on_set_parameters(self, params: list) -> SetParametersResult:
-        for p in params:
-            if p.name == 'command_timeout_ticks':
-                self._command_timeout_ticks = int(p.value)
-        return SetParametersResult(successful=True)
+    def _now_stamp(self) -> Time:
+        if self.mode == 'lockstep':
+            return stamp_of(self.sample.time_s if hasattr(self, 'sample') else 0.0,
+                            self.epoch_ns)
+        return self.get_clock().now().to_msg()
+
+    def _publish_status(self) -> None:
+        self._publish_faults()
+        self.safety.publish_state()
+
+    @staticmethod
+    def _measurements(s: SensorSample) -> tuple[float, ...]:
+        return (s.ankle_angle_rad, s.ankle_velocity_rad_s, s.pulley_angle_rad,
+                s.pulley_velocity_rad_s, s.motor_velocity_rad_s, s.torque_nm)
 
     # -- lockstep ------------------------------------------------------------------------------
     def kick(self) -> None:
@@ -213,6 +236,7 @@ class AnklePlantNode(FaultLatch, Node):
             self.lockstep_timeouts += 1
             self._raise(FaultStatus.FAULT_LOCKSTEP_TIMEOUT,
                         f'no command for tick {self.sample.tick} within {limit} s')
+            self.safety.check_measurements(self._measurements(self.sample))
             self._advance(0.0)
 
     def _on_command(self, msg: MotorCommand) -> None:
@@ -222,10 +246,13 @@ class AnklePlantNode(FaultLatch, Node):
             if msg.tick != self.sample.tick:
                 self.ignored_commands += 1
                 return
-            self._advance(msg.desired_motor_velocity_rad_s)
+            out, _ = self.safety.filter_lockstep(msg.tick, self.sample.tick,
+                                                 (msg.desired_motor_velocity_rad_s,),
+                                                 self._measurements(self.sample))
+            self._advance(out[0])
         else:
-            self.latest_command_rad_s = msg.desired_motor_velocity_rad_s
-            self.latest_command_tick = msg.tick
+            # judged now, by this node's clock and its own sample ticks (never msg fields alone)
+            self.safety.offer(msg.tick, self.sample.tick, (msg.desired_motor_velocity_rad_s,))
 
     def _advance(self, command_rad_s: float) -> None:
         self.sample = self.device.update(self.dt_s, command_rad_s)
@@ -239,22 +266,19 @@ class AnklePlantNode(FaultLatch, Node):
     def _on_realtime_tick(self) -> None:
         if self.stopped:
             return
-        command = self.latest_command_rad_s
-        command_tick = self.latest_command_tick
-        if self.sample.tick - command_tick > self._command_timeout_ticks:
-            if command != 0.0 or command_tick >= 0:
-                self.stale_count += 1
-            command = 0.0
-            if command_tick >= 0:
-                self._raise(FaultStatus.FAULT_STALE_COMMAND, 'motor command stale: motor stopped')
-        self._advance(command)
+        trips = self.safety.guard.stale_trips
+        out, _ = self.safety.output(self._measurements(self.sample))
+        self.stale_count += self.safety.guard.stale_trips - trips
+        self._advance(out[0])
 
     # -- output --------------------------------------------------------------------------------
     def _publish_sample(self) -> None:
         s = self.sample
-        stamp = stamp_of(s.time_s) if self.mode == 'lockstep' else self.get_clock().now().to_msg()
+        stamp = self._now_stamp()
         if self._clock_pub is not None:
             self._clock_pub.publish(Clock(clock=stamp))
+            if s.tick % self._status_every == 0 and s.tick > 0:
+                self._publish_status()
         msg = AnkleSensors()
         msg.header.stamp = stamp
         msg.header.frame_id = 'ankle'
@@ -286,26 +310,34 @@ class AnklePlantNode(FaultLatch, Node):
             self._truth_pub.publish(t)
 
     def _publish_faults(self, active: int = 0, text: str = '') -> None:
+        g = self.safety.guard
         msg = FaultStatus()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self._now_stamp()
         msg.node_name = self.get_name()
         msg.fault_flags = active
         msg.latched_flags = self.latched_flags
-        msg.nonfinite_rejected_count = self.device.fault_counts.get(
+        msg.estop = bool(g.stop_flags & FaultStatus.FAULT_ESTOP)
+        device_nonfinite = self.device.fault_counts.get(
             FaultStatus.FAULT_NONFINITE_INPUT, 0) if hasattr(self.device, 'fault_counts') else 0
-        msg.out_of_range_count = self.rejected_commands
+        msg.nonfinite_rejected_count = device_nonfinite + g.rejected_by_flag.get(
+            FaultStatus.FAULT_NONFINITE_INPUT, 0)
+        msg.out_of_range_count = self.rejected_commands + g.rejected - g.rejected_by_flag.get(
+            FaultStatus.FAULT_NONFINITE_INPUT, 0) + g.implausible_measurements
         msg.stale_count = self.stale_count + self.lockstep_timeouts
         msg.message = text
         self._fault_pub.publish(msg)
 
     def shutdown(self) -> None:
         """Stop stepping and stop the motor."""
+        if self.stopped:
+            return
         self.stopped = True
+        self.safety.guard.stop(FaultStatus.FAULT_ESTOP, 'node shutting down')
         self.device.stop()
 
 
-def main(args: list[str] | None = None) -> None:
-    run_node(AnklePlantNode, args)
+def main(args: list[str] | None = None) -> int:
+    return run_node(AnklePlantNode, args, errors=(SafetyFileError, ValueError))
 
 
 if __name__ == '__main__':

@@ -14,6 +14,12 @@ steps on a timer with the latest command (zero torque once it is older than
 ``command_timeout_ticks``, FAULT_STALE_COMMAND). A command with NaN/inf or the wrong size is
 rejected and replaced by zero torque (FAULT_NONFINITE_INPUT / FAULT_OUT_OF_RANGE_COMMAND).
 
+Drive boundary (:mod:`exo_safety.drive`, prefix ``/arm``): the arm comes up disarmed and applies
+torque only after ``/arm/drive/arm``; a command beyond ``safety.max_joint_torque_nm``, non-finite
+or whose tick answers no recent state is refused (zero torque); no accepted command for
+``safety.command_timeout_s`` (real time), an e-stop (``/arm/drive/estop``, ``/arm/estop``) or a
+joint state outside its physical range latches a protective stop (reset + arm to move again).
+
 The simulated human (``human``: none, constant, random) acts on the true state; the published
 force is the sensor reading (after the sensing delay). All physical settings are read-only.
 """
@@ -32,7 +38,9 @@ from exo_msgs.msg import ArmCommand, ArmState, FaultStatus, HumanForce
 from exo_plant_sim.arm.human import ConstantForce, HumanForceModel, RandomForce
 from exo_plant_sim.arm.models import LinearInParametersArm, PlanarArm, RRRArm
 from exo_plant_sim.arm.plant import ArmPlant, ArmPlantParams, ArmSample
-from exo_plant_sim.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
+from exo_safety.drive import DriveSafety
+from exo_safety.limits import SafetyFileError, joint_guard_limits
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
 
 # planar: x = [0.4 0.31] m, 1 cm off the ch. 3.5.2 path start; rrr: the ch. 3.5.1 q0
 _DEFAULT_Q0 = {'planar': [-0.10342728, 1.52547469], 'rrr': [2.3, 2.7, 1.2]}
@@ -55,9 +63,10 @@ def _float_param(lo: float, hi: float, text: str, read_only: bool = True) -> Par
         FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)])
 
 
-def stamp_of(time_s: float) -> Time:
-    """builtin_interfaces/Time of a simulation time (exact integer nanoseconds)."""
-    ns = int(round(time_s * 1e9))
+def stamp_of(time_s: float, epoch_ns: int = 0) -> Time:
+    """builtin_interfaces/Time of a simulation time (exact integer nanoseconds) from
+    ``epoch_ns``."""
+    ns = int(round(time_s * 1e9)) + epoch_ns
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
@@ -94,9 +103,10 @@ class ArmPlantNode(FaultLatch, Node):
         self.declare_parameter('seed', 0, ro(
             description='seed of the plant/human generator', read_only=True,
             integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter('command_timeout_ticks', 3, ro(
-            description='realtime watchdog: ticks without a fresh command before zero torque',
-            integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
+        self.declare_parameter('sim_epoch_ns', 0, ro(
+            description='lockstep: wall-clock time (ns since 1970) of sim time 0',
+            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**62,
+                                                        step=1)]))
         self.declare_parameter('lockstep_timeout_s', 1.0, _float_param(
             0.01, 60.0, 'lockstep: wall time to wait for a command', read_only=False))
         self.declare_parameter('autostart', True, ro(
@@ -124,12 +134,18 @@ class ArmPlantNode(FaultLatch, Node):
 
         self._state_pub = self.create_publisher(ArmState, '/arm/state', STREAM_QOS)
         self._force_pub = self.create_publisher(HumanForce, '/arm/human_force', STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/arm/plant/faults', 10)
+        self._fault_pub = self.create_publisher(FaultStatus, '/arm/plant/faults', EVENT_QOS)
         self._clock_pub = (self.create_publisher(Clock, '/clock', STREAM_QOS)
                            if self.mode == 'lockstep' else None)
         self.create_subscription(ArmCommand, '/arm/command', self._on_command, CONTROL_QOS)
 
         self.tick = 0
+        self.epoch_ns = int(gp('sim_epoch_ns').value)
+        n_joints, n_task = model.n_joints, model.n_task
+        self.safety = DriveSafety(self, 'arm', '/arm',
+                                  lambda v: joint_guard_limits(v, n_joints, True, n_task),
+                                  lockstep=self.mode == 'lockstep', stamp=self._now_stamp)
+        self._status_every = max(1, int(round(1.0 / self.dt_s)))
         self.started = False
         self.stopped = False
         self.latest_torque_nm = np.zeros(model.n_joints)
@@ -150,7 +166,23 @@ class ArmPlantNode(FaultLatch, Node):
             self.started = True
             self._publish()
             self.create_timer(self.dt_s, self._on_realtime_tick)
-        self.create_timer(1.0, self._publish_faults)
+            self.create_timer(1.0, self._publish_status)
+
+    def _now_stamp(self) -> Time:
+        if self.mode == 'lockstep':
+            return stamp_of(self.plant.time_s, self.epoch_ns)
+        return self.get_clock().now().to_msg()
+
+    def _publish_status(self) -> None:
+        self._publish_faults()
+        self.safety.publish_state()
+
+    def _measurements(self) -> tuple[float, ...]:
+        s = self.last_sample
+        if s is None:
+            return tuple(0.0 for _ in self.safety.guard.limits.measurement_ranges)
+        return (*(float(v) for v in s.joint_position_rad),
+                *(float(v) for v in s.joint_velocity_rad_s), *(float(v) for v in s.force_n))
 
     @staticmethod
     def _make_human(kind: str, values: list[float], n_task: int,
@@ -190,6 +222,7 @@ class ArmPlantNode(FaultLatch, Node):
             self.lockstep_timeouts += 1
             self._raise(FaultStatus.FAULT_LOCKSTEP_TIMEOUT,
                         f'no command for tick {self.tick} within {limit} s: zero torque')
+            self.safety.check_measurements(self._measurements())
             self._advance(np.zeros(self.plant.model.n_joints))
 
     def _checked_torque(self, msg: ArmCommand) -> np.ndarray:
@@ -213,10 +246,12 @@ class ArmPlantNode(FaultLatch, Node):
             if not self.started or msg.tick != self.tick:
                 self.ignored_commands += 1
                 return
-            self._advance(self._checked_torque(msg))
+            out, _ = self.safety.filter_lockstep(msg.tick, self.tick,
+                                                 tuple(self._checked_torque(msg)),
+                                                 self._measurements())
+            self._advance(np.asarray(out, float))
         else:
-            self.latest_torque_nm = self._checked_torque(msg)
-            self.latest_command_tick = msg.tick
+            self.safety.offer(msg.tick, self.tick, tuple(self._checked_torque(msg)))
 
     def _advance(self, torque_nm: np.ndarray) -> None:
         self.plant.step(self.dt_s, torque_nm, self._force)
@@ -228,14 +263,10 @@ class ArmPlantNode(FaultLatch, Node):
     def _on_realtime_tick(self) -> None:
         if self.stopped:
             return
-        torque = self.latest_torque_nm
-        if self.tick - self.latest_command_tick > self.get_parameter(
-                'command_timeout_ticks').value:
-            if self.latest_command_tick >= 0:
-                self.stale_count += 1
-                self._raise(FaultStatus.FAULT_STALE_COMMAND, 'arm command stale: zero torque')
-            torque = np.zeros(self.plant.model.n_joints)
-        self._advance(torque)
+        trips = self.safety.guard.stale_trips
+        out, _ = self.safety.output(self._measurements())
+        self.stale_count += self.safety.guard.stale_trips - trips
+        self._advance(np.asarray(out, float))
 
     # -- output --------------------------------------------------------------------------------
     def _publish(self) -> None:
@@ -245,10 +276,11 @@ class ArmPlantNode(FaultLatch, Node):
                                          x_now, np.zeros_like(x_now))
         sample = self.plant.sense(self._force)
         self.last_sample = sample
-        stamp = (stamp_of(self.plant.time_s) if self.mode == 'lockstep'
-                 else self.get_clock().now().to_msg())
+        stamp = self._now_stamp()
         if self._clock_pub is not None:
             self._clock_pub.publish(Clock(clock=stamp))
+            if self.tick % self._status_every == 0 and self.tick > 0:
+                self._publish_status()
         force = HumanForce()
         force.header.stamp = stamp
         force.header.frame_id = 'arm_base'
@@ -267,24 +299,27 @@ class ArmPlantNode(FaultLatch, Node):
         self._state_pub.publish(state)
 
     def _publish_faults(self, active: int = 0, text: str = '') -> None:
+        g = self.safety.guard
         msg = FaultStatus()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self._now_stamp()
         msg.node_name = self.get_name()
         msg.fault_flags = active
         msg.latched_flags = self.latched_flags
+        msg.estop = bool(g.stop_flags & FaultStatus.FAULT_ESTOP)
         msg.nonfinite_rejected_count = self.nonfinite_count
-        msg.out_of_range_count = self.rejected_commands
+        msg.out_of_range_count = self.rejected_commands + g.rejected
         msg.stale_count = self.stale_count + self.lockstep_timeouts
         msg.message = text
         self._fault_pub.publish(msg)
 
     def shutdown(self) -> None:
-        """Stop stepping."""
+        """Stop stepping (zero torque from here on)."""
         self.stopped = True
+        self.safety.guard.stop(FaultStatus.FAULT_ESTOP, 'node shutting down')
 
 
-def main(args: list[str] | None = None) -> None:
-    run_node(ArmPlantNode, args)
+def main(args: list[str] | None = None) -> int:
+    return run_node(ArmPlantNode, args, errors=(SafetyFileError, ValueError))
 
 
 if __name__ == '__main__':

@@ -7,12 +7,16 @@ Same topics as ``ankle_plant`` so the rest of the graph cannot tell them apart:
     subscribes ``/exo/motor_command`` (exo_msgs/MotorCommand);
     service ``~/reset_faults`` (std_srvs/Trigger) clears latched faults and re-enables the drive.
 
-Real time only (hardware has no lockstep): a wall timer at ``rate_hz`` sends the latest command
-through :class:`~exo_plant_sim.drivers.canopen_drive.CanopenAnkleDrive` and publishes the sample
-it returns; a command older than ``command_timeout_ticks`` is replaced by zero
-(FAULT_STALE_COMMAND). With ``simulate:=true`` the node first starts simulated slaves
-(:class:`~exo_plant_sim.drivers.sim_slaves.SimulatedRig`, a walking human coupled by a spring) on
-an in-process virtual bus: the whole CANopen path without hardware.
+Real time only (hardware has no lockstep): a wall timer at ``rate_hz`` sends the command that
+the drive-boundary guard (:mod:`exo_safety.drive`) lets through to
+:class:`~exo_plant_sim.drivers.canopen_drive.CanopenAnkleDrive` and publishes the sample it
+returns. The node comes up disarmed (zero velocity) and moves the motor only after
+``/exo/drive/arm``; commands are judged by their receive time and against this node's own
+sample ticks; no accepted command for ``safety.command_timeout_s``, an implausible measurement,
+an e-stop (``/exo/drive/estop``, ``/exo/estop``) or a drive fault latches a protective stop that
+only ``/exo/drive/reset`` plus arm clears. With ``simulate:=true`` the node first starts
+simulated slaves (:class:`~exo_plant_sim.drivers.sim_slaves.SimulatedRig`, a walking human
+coupled by a spring) on an in-process virtual bus: the whole CANopen path without hardware.
 
 All configuration parameters are read-only (set at start, e.g. ``-p channel:=can1``).
 """
@@ -23,10 +27,7 @@ import dataclasses
 import sys
 
 import can
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -36,7 +37,9 @@ from exo_plant_sim.drivers.canopen_drive import CanopenAnkleDrive, CanopenDriveP
 from exo_plant_sim.drivers.cia402 import DriveUnits
 from exo_plant_sim.drivers.io_node import IoScaling
 from exo_plant_sim.drivers.sim_slaves import DRIVE_EDS, IO_EDS, SimulatedRig
-from exo_plant_sim.nodes.runtime import CONTROL_QOS, STREAM_QOS
+from exo_safety.drive import DriveSafety
+from exo_safety.limits import ankle_guard_limits
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
 
 _D = CanopenDriveParams()
 _U = DriveUnits()
@@ -105,16 +108,13 @@ def _descriptor(name: str, default: object, text: str,
     return desc
 
 
-class CanopenDriveNode(Node):
+class CanopenDriveNode(FaultLatch, Node):
     """See the module docstring. ``device`` replaces the CANopen driver (tests)."""
 
     def __init__(self, device: AnkleDevice | None = None, **kwargs: object) -> None:
         super().__init__('canopen_drive', **kwargs)
         self.declare_parameter('rate_hz', 500.0, _descriptor(
             'rate_hz', 500.0, 'control loop rate (thesis: 500 Hz)', (10.0, 2000.0)))
-        self.declare_parameter('command_timeout_ticks', 3, _descriptor(
-            'command_timeout_ticks', 3, 'ticks without a fresh command before motor stop',
-            (1, 10000), read_only=False))
         for name, default, text, bounds in _PARAMS:
             self.declare_parameter(name, default, _descriptor(name, default, text, bounds))
         values = {name: self.get_parameter(name).value for name, *_ in _PARAMS}
@@ -131,15 +131,15 @@ class CanopenDriveNode(Node):
         self.device = device
 
         self._sensor_pub = self.create_publisher(AnkleSensors, '/exo/sensors', STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', 10)
+        self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', EVENT_QOS)
         self.create_subscription(MotorCommand, '/exo/motor_command', self._on_command, CONTROL_QOS)
         self.create_service(Trigger, '~/reset_faults', self._on_reset)
 
-        self.latest_command_rad_s = 0.0
-        self.latest_command_tick = -1
         self.stale_count = 0
         self.latched_flags = 0
         self.stopped = False
+        self.safety = DriveSafety(self, 'ankle', '/exo', ankle_guard_limits, lockstep=False,
+                                  stamp=lambda: self.get_clock().now().to_msg())
         try:
             self.sample: SensorSample = self.device.start()
         except BaseException:
@@ -148,7 +148,11 @@ class CanopenDriveNode(Node):
         self._last_flags = 0
         self._publish_sample()
         self.create_timer(self.dt_s, self._on_tick)
-        self.create_timer(1.0, self._publish_faults)
+        self.create_timer(1.0, self._publish_status)
+
+    def _publish_status(self) -> None:
+        self._publish_faults()
+        self.safety.publish_state()
 
     @staticmethod
     def _driver_params(v: dict[str, object]) -> CanopenDriveParams:
@@ -179,25 +183,32 @@ class CanopenDriveNode(Node):
             reset_fault_on_start=bool(v['reset_fault_on_start']))
 
     def _on_command(self, msg: MotorCommand) -> None:
-        # NaN/inf and out-of-range values are passed on: the driver rejects and counts them.
-        self.latest_command_rad_s = msg.desired_motor_velocity_rad_s
-        self.latest_command_tick = msg.tick
+        # judged at receipt by the guard (own clock, own sample ticks, safety-file limits)
+        self.safety.offer(msg.tick, self.sample.tick, (msg.desired_motor_velocity_rad_s,))
+
+    @staticmethod
+    def _measurements(s: SensorSample) -> tuple[float, ...]:
+        return (s.ankle_angle_rad, s.ankle_velocity_rad_s, s.pulley_angle_rad,
+                s.pulley_velocity_rad_s, s.motor_velocity_rad_s, s.torque_nm)
 
     def _on_tick(self) -> None:
         if self.stopped:
             return
-        limit = self.get_parameter('command_timeout_ticks').value
-        command = self.latest_command_rad_s
-        stale = self.sample.tick - self.latest_command_tick > limit
-        if stale:
-            command = 0.0
-            if self.latest_command_tick >= 0:
-                self.stale_count += 1
+        trips = self.safety.guard.stale_trips
+        out, guard_flags = self.safety.output(self._measurements(self.sample))
+        stale = self.safety.guard.stale_trips > trips
+        self.stale_count += self.safety.guard.stale_trips - trips
+        command = out[0]
         self.sample = self.device.update(self.dt_s, command)
-        if stale and self.latest_command_tick >= 0:
+        if stale:
             self.sample.fault_flags |= FAULT_STALE_COMMAND
         self._publish_sample()
         flags = self.sample.fault_flags
+        if flags & (FaultStatus.FAULT_DRIVE | FaultStatus.FAULT_BUS_SILENT):
+            # the drive or the bus failed: a protective stop latched here as well, so a drive
+            # that recovers by itself does not move the motor again without reset + arm
+            self.safety.stop(flags & (FaultStatus.FAULT_DRIVE | FaultStatus.FAULT_BUS_SILENT),
+                             f'protective stop: {self._describe(flags)}')
         if flags & ~self._last_flags:
             self.latched_flags |= flags
             self.get_logger().warning(f'fault flags 0x{flags:x} (command {command!r})')
@@ -225,6 +236,8 @@ class CanopenDriveNode(Node):
             response.message = 'device has no fault reset'
             return response
         device.request_fault_reset()
+        self.safety.guard.reset()
+        self.safety.publish_state()
         self.latched_flags = 0
         response.success = True
         response.message = 'latched faults cleared; re-enabling the drive'
@@ -250,13 +263,17 @@ class CanopenDriveNode(Node):
 
     def _publish_faults(self, active: int | None = None, text: str = '') -> None:
         counts = getattr(self.device, 'fault_counts', {})
+        g = self.safety.guard
         msg = FaultStatus()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.node_name = self.get_name()
         msg.fault_flags = self.sample.fault_flags if active is None else active
         msg.latched_flags = self.latched_flags | getattr(self.device, 'latched_faults', 0)
-        msg.nonfinite_rejected_count = counts.get(FaultStatus.FAULT_NONFINITE_INPUT, 0)
-        msg.out_of_range_count = counts.get(FaultStatus.FAULT_OUT_OF_RANGE_COMMAND, 0)
+        msg.estop = bool(g.stop_flags & FaultStatus.FAULT_ESTOP)
+        msg.nonfinite_rejected_count = counts.get(FaultStatus.FAULT_NONFINITE_INPUT, 0) + \
+            g.rejected_by_flag.get(FaultStatus.FAULT_NONFINITE_INPUT, 0)
+        msg.out_of_range_count = counts.get(FaultStatus.FAULT_OUT_OF_RANGE_COMMAND, 0) + \
+            g.rejected - g.rejected_by_flag.get(FaultStatus.FAULT_NONFINITE_INPUT, 0)
         msg.stale_count = self.stale_count
         msg.message = text or self._describe(msg.fault_flags)
         self._fault_pub.publish(msg)
@@ -271,6 +288,7 @@ class CanopenDriveNode(Node):
         if self.stopped:
             return
         self.stopped = True
+        self.safety.guard.stop(FaultStatus.FAULT_ESTOP, 'node shutting down')
         try:
             self.device.stop()
         finally:
@@ -278,32 +296,8 @@ class CanopenDriveNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = CanopenDriveNode()
-        # EventsExecutor (C++ event queue): far less CPU per message than the
-        # SingleThreadedExecutor; spin_once in a loop (its spin() ignores SIGINT in Jazzy)
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (DriveError, ValueError, OSError, can.CanError) as exc:
-        print(f'canopen_drive: {exc}', file=sys.stderr)
-        code = 1
-    except Exception:
-        if rclpy.ok():
-            raise
-        # the context was shut down (SIGINT) while the node was still starting: a clean stop
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(CanopenDriveNode, args,
+                    errors=(DriveError, ValueError, OSError, can.CanError))
 
 
 if __name__ == '__main__':

@@ -11,13 +11,18 @@
 (exo_msgs/HipSensors) and applies ``desired_hip_torque_nm``.
 
 Both publish ``/exo/leg/faults`` (exo_msgs/FaultStatus) and, in lockstep mode, ``/clock``.
-Modes as the ankle plant (DESIGN.md): ``lockstep`` publishes tick k and steps only when the
-setpoint of tick k arrives (zero exoskeleton torque after ``lockstep_timeout_s`` of wall time,
-FAULT_LOCKSTEP_TIMEOUT); ``realtime`` steps on a wall timer with the latest setpoint and applies
-zero torque once it is older than ``command_timeout_ticks`` (FAULT_STALE_SETPOINT). Non-finite
-setpoints are rejected (zero torque, FAULT_NONFINITE_INPUT, counted); setpoints beyond the
-actuator limit are saturated (FAULT_OUT_OF_RANGE_COMMAND). Every rig field is a read-only
-parameter (``-p ankle_stiffness_nm_per_rad:=900.0``).
+Modes as the ankle plant: ``lockstep`` publishes tick k and steps only when the setpoint of tick
+k arrives (zero exoskeleton torque after ``lockstep_timeout_s`` of wall time,
+FAULT_LOCKSTEP_TIMEOUT); ``realtime`` steps on a wall timer with the latest accepted setpoint.
+
+Both are drive boundaries (:mod:`exo_safety.drive`, prefix ``/exo``): they come up disarmed and
+apply torque only after ``/exo/drive/arm``; a setpoint with a non-finite torque, one beyond
+``safety.max_joint_torque_nm`` or whose tick answers no recent sample is refused and counted
+(zero torque); no accepted setpoint for ``safety.command_timeout_s`` (real time), an e-stop or a
+joint outside its physical range latches a protective stop (reset + arm to move again). Torques
+the guard lets through but beyond the rig's actuator limit are saturated by the rig
+(FAULT_OUT_OF_RANGE_COMMAND). Every rig field is a read-only parameter
+(``-p ankle_stiffness_nm_per_rad:=900.0``).
 """
 
 from __future__ import annotations
@@ -39,7 +44,9 @@ from exo_plant_sim.leg.rigs import (
     KneeAnkleStanceRig,
 )
 from exo_plant_sim.nodes.ankle_plant import stamp_of
-from exo_plant_sim.nodes.runtime import CONTROL_QOS, STREAM_QOS, FaultLatch, run_node
+from exo_safety.drive import DriveSafety
+from exo_safety.limits import SafetyFileError, joint_guard_limits
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
 
 
 class _LegPlantNode(FaultLatch, Node):
@@ -47,6 +54,7 @@ class _LegPlantNode(FaultLatch, Node):
 
     params_cls: type = KneeAnkleRigParams
     sensor_topic = ''
+    n_joints = 1
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
@@ -59,9 +67,10 @@ class _LegPlantNode(FaultLatch, Node):
             description='seed of the rig random generator (human variability, noise)',
             read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1,
                                                         step=1)]))
-        self.declare_parameter('command_timeout_ticks', 3, ParameterDescriptor(
-            description='realtime watchdog: ticks without a fresh setpoint before zero torque',
-            integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
+        self.declare_parameter('sim_epoch_ns', 0, ParameterDescriptor(
+            description='lockstep: wall-clock time (ns since 1970) of sim time 0',
+            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**62,
+                                                        step=1)]))
         self.declare_parameter('lockstep_timeout_s', 1.0, ParameterDescriptor(
             description='lockstep: wall time to wait for a setpoint',
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
@@ -81,13 +90,14 @@ class _LegPlantNode(FaultLatch, Node):
             raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
         self.dt_s = 1.0 / gp('rate_hz').value
         self.seed = int(gp('seed').value)
+        self.epoch_ns = int(gp('sim_epoch_ns').value)
         self.rig_params = self.params_cls(**{
             f.name: gp(f.name).value for f in dataclasses.fields(self.params_cls)})
         self.rig = self._make_rig(np.random.default_rng(self.seed))
 
         self._sensor_pub = self.create_publisher(self._sensor_type(), self.sensor_topic,
                                                  STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/leg/faults', 10)
+        self._fault_pub = self.create_publisher(FaultStatus, '/exo/leg/faults', EVENT_QOS)
         self._clock_pub = (self.create_publisher(Clock, '/clock', STREAM_QOS)
                            if self.mode == 'lockstep' else None)
         self.create_subscription(TorqueSetpoint, '/exo/torque_setpoint', self._on_setpoint,
@@ -95,12 +105,14 @@ class _LegPlantNode(FaultLatch, Node):
         self.sample = self.rig.start()
         self.stopped = False
         self.started = False
-        self.latest: TorqueSetpoint | None = None
-        self.latest_tick = -1
         self.stale_count = 0
         self.lockstep_timeouts = 0
         self.ignored_setpoints = 0
         self.latched_flags = 0
+        self.safety = DriveSafety(self, 'leg', '/exo',
+                                  lambda v: joint_guard_limits(v, self.n_joints),
+                                  lockstep=self.mode == 'lockstep', stamp=self._now_stamp)
+        self._status_every = max(1, int(round(1.0 / self.dt_s)))
         self._wait_since = time.monotonic()
         if self.mode == 'lockstep':
             self._kick_timer = (self.create_timer(0.02, self._try_autostart)
@@ -110,7 +122,17 @@ class _LegPlantNode(FaultLatch, Node):
             self.started = True
             self._publish_sample()
             self.create_timer(self.dt_s, self._on_realtime_tick)
-        self.create_timer(1.0, self._publish_faults)
+            self.create_timer(1.0, self._publish_status)
+
+    def _now_stamp(self) -> Any:
+        if self.mode == 'lockstep':
+            return stamp_of(self.sample.time_s if hasattr(self, 'sample') else 0.0,
+                            self.epoch_ns)
+        return self.get_clock().now().to_msg()
+
+    def _publish_status(self) -> None:
+        self._publish_faults()
+        self.safety.publish_state()
 
     # -- subclass hooks --------------------------------------------------------------------------
     def _make_rig(self, rng: np.random.Generator) -> Any:
@@ -119,8 +141,16 @@ class _LegPlantNode(FaultLatch, Node):
     def _sensor_type(self) -> type:
         raise NotImplementedError
 
-    def _step(self, setpoint: TorqueSetpoint | None) -> Any:
-        """Advance the rig one tick with the torques of ``setpoint`` (None: zero torque)."""
+    def _command(self, setpoint: TorqueSetpoint) -> tuple[float, ...]:
+        """The joint torques a setpoint asks for (the guard's command channels)."""
+        raise NotImplementedError
+
+    def _measurements(self) -> tuple[float, ...]:
+        """Joint angles, then joint velocities, of the current sample."""
+        raise NotImplementedError
+
+    def _step(self, torques: tuple[float, ...]) -> Any:
+        """Advance the rig one tick with joint torques the guard let through."""
         raise NotImplementedError
 
     def _fill(self, msg: Any) -> None:
@@ -151,7 +181,8 @@ class _LegPlantNode(FaultLatch, Node):
             self.lockstep_timeouts += 1
             self._raise(FaultStatus.FAULT_LOCKSTEP_TIMEOUT,
                         f'no setpoint for tick {self.sample.tick} within {limit} s')
-            self._advance(None)
+            self.safety.check_measurements(self._measurements())
+            self._advance((0.0,) * self.n_joints)
 
     def _on_setpoint(self, msg: TorqueSetpoint) -> None:
         if self.stopped:
@@ -160,12 +191,14 @@ class _LegPlantNode(FaultLatch, Node):
             if msg.tick != self.sample.tick:
                 self.ignored_setpoints += 1
                 return
-            self._advance(msg)
+            out, _ = self.safety.filter_lockstep(msg.tick, self.sample.tick, self._command(msg),
+                                                 self._measurements())
+            self._advance(out)
         else:
-            self.latest, self.latest_tick = msg, msg.tick
+            self.safety.offer(msg.tick, self.sample.tick, self._command(msg))
 
-    def _advance(self, setpoint: TorqueSetpoint | None) -> None:
-        self.sample = self._step(setpoint)
+    def _advance(self, torques: tuple[float, ...]) -> None:
+        self.sample = self._step(torques)
         if self.sample.fault_flags:
             self._raise(self.sample.fault_flags, f'setpoint of tick {self.sample.tick - 1} '
                         'rejected or saturated')
@@ -176,20 +209,19 @@ class _LegPlantNode(FaultLatch, Node):
     def _on_realtime_tick(self) -> None:
         if self.stopped:
             return
-        setpoint = self.latest
-        if self.sample.tick - self.latest_tick > self.get_parameter('command_timeout_ticks').value:
-            if self.latest_tick >= 0:
-                self.stale_count += 1
-                self._raise(FaultStatus.FAULT_STALE_SETPOINT, 'setpoint stale: zero torque')
-            setpoint = None
-        self._advance(setpoint)
+        trips = self.safety.guard.stale_trips
+        out, _ = self.safety.output(self._measurements())
+        self.stale_count += self.safety.guard.stale_trips - trips
+        self._advance(out)
 
     # -- output ----------------------------------------------------------------------------------
     def _publish_sample(self) -> None:
         s = self.sample
-        stamp = stamp_of(s.time_s) if self.mode == 'lockstep' else self.get_clock().now().to_msg()
+        stamp = self._now_stamp()
         if self._clock_pub is not None:
             self._clock_pub.publish(Clock(clock=stamp))
+            if s.tick % self._status_every == 0 and s.tick > 0:
+                self._publish_status()
         msg = self._sensor_type()()
         msg.header.stamp = stamp
         msg.tick = s.tick
@@ -198,12 +230,15 @@ class _LegPlantNode(FaultLatch, Node):
         self._sensor_pub.publish(msg)
 
     def _publish_faults(self, active: int = 0, text: str = '') -> None:
+        g = self.safety.guard
         msg = FaultStatus()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self._now_stamp()
         msg.node_name = self.get_name()
         msg.fault_flags = active
         msg.latched_flags = self.latched_flags
-        msg.out_of_range_count = self.rig.rejected
+        msg.estop = bool(g.stop_flags & FaultStatus.FAULT_ESTOP)
+        msg.nonfinite_rejected_count = g.rejected_by_flag.get(FaultStatus.FAULT_NONFINITE_INPUT, 0)
+        msg.out_of_range_count = self.rig.rejected + g.rejected - msg.nonfinite_rejected_count
         msg.stale_count = self.stale_count + self.lockstep_timeouts
         msg.message = text
         self._fault_pub.publish(msg)
@@ -211,6 +246,7 @@ class _LegPlantNode(FaultLatch, Node):
     def shutdown(self) -> None:
         """Stop stepping (the rig holds zero exoskeleton torque from here on)."""
         self.stopped = True
+        self.safety.guard.stop(FaultStatus.FAULT_ESTOP, 'node shutting down')
 
 
 class KneeAnkleLegNode(_LegPlantNode):
@@ -218,6 +254,7 @@ class KneeAnkleLegNode(_LegPlantNode):
 
     params_cls = KneeAnkleRigParams
     sensor_topic = '/exo/knee_ankle_sensors'
+    n_joints = 2
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('knee_ankle_leg', **kwargs)
@@ -228,11 +265,16 @@ class KneeAnkleLegNode(_LegPlantNode):
     def _sensor_type(self) -> type:
         return KneeAnkleSensors
 
-    def _step(self, setpoint: TorqueSetpoint | None) -> Any:
-        if setpoint is None:
-            return self.rig.update(self.dt_s, 0.0, 0.0)
-        return self.rig.update(self.dt_s, setpoint.desired_ankle_torque_signed_nm,
-                               setpoint.desired_knee_torque_nm)
+    def _command(self, setpoint: TorqueSetpoint) -> tuple[float, ...]:
+        return (setpoint.desired_ankle_torque_signed_nm, setpoint.desired_knee_torque_nm)
+
+    def _measurements(self) -> tuple[float, ...]:
+        s = self.sample
+        return (s.ankle_angle_rad, s.knee_angle_rad, s.ankle_velocity_rad_s,
+                s.knee_velocity_rad_s)
+
+    def _step(self, torques: tuple[float, ...]) -> Any:
+        return self.rig.update(self.dt_s, torques[0], torques[1])
 
     def _fill(self, msg: KneeAnkleSensors) -> None:
         s = self.sample
@@ -263,9 +305,14 @@ class HipLegNode(_LegPlantNode):
     def _sensor_type(self) -> type:
         return HipSensors
 
-    def _step(self, setpoint: TorqueSetpoint | None) -> Any:
-        return self.rig.update(self.dt_s, 0.0 if setpoint is None
-                               else setpoint.desired_hip_torque_nm)
+    def _command(self, setpoint: TorqueSetpoint) -> tuple[float, ...]:
+        return (setpoint.desired_hip_torque_nm,)
+
+    def _measurements(self) -> tuple[float, ...]:
+        return (self.sample.hip_angle_rad, self.sample.hip_velocity_rad_s)
+
+    def _step(self, torques: tuple[float, ...]) -> Any:
+        return self.rig.update(self.dt_s, torques[0])
 
     def _fill(self, msg: HipSensors) -> None:
         s = self.sample
@@ -275,9 +322,9 @@ class HipLegNode(_LegPlantNode):
         msg.hip_torque_nm = s.hip_torque_nm
 
 
-def main_knee_ankle(args: list[str] | None = None) -> None:
-    run_node(KneeAnkleLegNode, args)
+def main_knee_ankle(args: list[str] | None = None) -> int:
+    return run_node(KneeAnkleLegNode, args, errors=(SafetyFileError, ValueError))
 
 
-def main_hip(args: list[str] | None = None) -> None:
-    run_node(HipLegNode, args)
+def main_hip(args: list[str] | None = None) -> int:
+    return run_node(HipLegNode, args, errors=(SafetyFileError, ValueError))
