@@ -64,7 +64,6 @@ from exo_metabolic.hilo import (
     validation_schedule,
     write_state_file,
 )
-from exo_metabolic.nodes.runtime import run_node
 from exo_metabolic.optimizers import AskTellOptimizer, make_optimizer
 from exo_metabolic.subject import (
     COMFORT_LOWER_PSI,
@@ -75,6 +74,7 @@ from exo_metabolic.subject import (
     SplineParams,
 )
 from exo_msgs.msg import MetabolicEstimate, OptimizerStatus
+from exo_safety.runtime import run_node
 
 STATE_VERSION = 1
 #: node parameter value -> optimizers.ALGORITHMS name

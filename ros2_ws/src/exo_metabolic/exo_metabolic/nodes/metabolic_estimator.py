@@ -43,8 +43,8 @@ from exo_metabolic.estimator import (
     MetabolicEstimator,
     WindowEstimate,
 )
-from exo_metabolic.nodes.runtime import run_node
 from exo_msgs.msg import BreathSample, MetabolicEstimate
+from exo_safety.runtime import run_node
 
 BREATH_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 

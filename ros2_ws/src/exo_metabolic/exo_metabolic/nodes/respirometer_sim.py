@@ -43,9 +43,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from exo_metabolic.nodes.metabolic_estimator import BREATH_QOS
-from exo_metabolic.nodes.runtime import run_node
 from exo_metabolic.subject import SimulatedSubject, SubjectParams
 from exo_msgs.msg import AnkleSensors, BreathSample, TorqueSetpoint
+from exo_safety.runtime import run_node
 
 SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 TRUTH_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
