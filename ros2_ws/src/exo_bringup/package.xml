@@ -14,17 +14,26 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>exo_msgs</exec_depend>
+  <exec_depend>exo_safety</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- rosbags, control (python-control): pip install rosbags control (no rosdep keys) -->
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-ruamel.yaml</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- no rosdep keys (README, "Lab PC"): pip install control foxglove-sdk -->
   <exec_depend>exo_plant_sim</exec_depend>
   <exec_depend>exo_low_level</exec_depend>
   <exec_depend>exo_high_level</exec_depend>
   <exec_depend>exo_metabolic</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- test only, no rosdep key: pip install websockets -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -14,10 +14,14 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>exo_msgs</exec_depend>
+  <exec_depend>exo_safety</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- test only, no rosdep key: pip install control -->
 
   <export>
     <build_type>ament_python</build_type>

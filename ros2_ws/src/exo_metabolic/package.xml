@@ -14,14 +14,16 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>exo_msgs</exec_depend>
+  <exec_depend>exo_safety</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- cma (pycma): pip install cma (no rosdep key) -->
+  <!-- no rosdep key (README, "Lab PC"): pip install cma -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
   <test_depend>exo_high_level</test_depend>
 
   <export>

@@ -14,10 +14,12 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>exo_msgs</exec_depend>
+  <exec_depend>exo_safety</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <!-- canopen: pip install canopen (no rosdep key) -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- no rosdep key (README, "Lab PC"): pip install canopen -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -31,9 +31,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import pathlib
 from typing import Any
+
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
 #: ankle, arm and leg topics the recorder writes in each configuration ('' = its ankle default)
 _ANKLE_EXTRA_TOPICS = ('/exo/drive/state:exo_msgs/msg/DriveState',)
@@ -137,12 +138,11 @@ _ARGUMENTS: dict[str, tuple[str, str]] = {
 
 
 def config_dir() -> pathlib.Path:
-    """The installed ``share/exo_bringup/config`` (AMENT_PREFIX_PATH), or the source tree's."""
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        candidate = pathlib.Path(prefix, 'share', 'exo_bringup', 'config')
-        if prefix and candidate.is_dir():
-            return candidate
-    return pathlib.Path(__file__).resolve().parents[1] / 'config'
+    """The installed ``share/exo_bringup/config`` (ament index), or the source tree's."""
+    try:
+        return pathlib.Path(get_package_share_directory('exo_bringup')) / 'config'
+    except PackageNotFoundError:
+        return pathlib.Path(__file__).resolve().parents[1] / 'config'
 
 
 def default_safety_file(device: str) -> str:
