@@ -506,6 +506,11 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
                     raise RuntimeError(f'{name}: no motor commands after {startup_timeout_s} s')
             log(f'{name}: commands flowing after {time.monotonic() - t_up:.1f} s; '
                 f'warm-up {warmup_s} s, measuring {duration_s} s')
+            # the drive comes up disarmed: arm it through its service, as a lab would
+            from exo_safety.drive_client import arm_drive, drive_states
+            armed, text = arm_drive(probe.node, probe.executor, '/exo')
+            if not armed:
+                raise RuntimeError(f'{name}: the drive refused to arm: {text}')
             probe.spin_for(warmup_s)
             procs.check_alive()
             pids = {n: p.pid for n, p in procs.procs.items()}
@@ -519,6 +524,8 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
             self_cpu1 = time.process_time()
             probe.spin_for(0.3)  # commands of the last ticks still in flight
             probe.recording = False
+            # a protective stop during the run (e.g. a starved loop) is part of the result
+            states = drive_states(probe.node, probe.executor, '/exo', wait_s=0.5)
             procs.check_alive()
             codes = procs.stop(['ankle_plant', *controllers, 'recorder'])
     finally:
@@ -532,6 +539,9 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
     out = analyze_graph(rate_hz, (t0_wall, t1_wall), probe.rows, recorded['/exo/sensors'])
     faults = recorded['/exo/plant/faults']
     out['plant_stale_command_count'] = int(faults[-1][1].stale_count) if faults else 0
+    out['drive_state_at_end'] = {n: {'state': int(s.state), 'reason': s.reason,
+                                     'stale_trips': int(s.stale_trips)}
+                                 for n, s in states.items()}
     out['cpu_pct'] = {n: round(v, 1) for n, v in cpu.items()}
     out['duration_s'] = span
     out['exit_codes'] = codes
