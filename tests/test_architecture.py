@@ -50,3 +50,36 @@ def test_pure_cores_do_not_import_rclpy(package: str) -> None:
     offenders = {str(p.relative_to(SRC)): sorted(imported_modules(p) & ros)
                  for p in files if imported_modules(p) & ros}
     assert offenders == {}
+
+
+SAFETY = SRC / 'exo_safety' / 'exo_safety'
+
+
+def test_safety_package_imports_no_functional_package() -> None:
+    """exo_safety sits below the functional packages: it may use exo_msgs and rclpy only."""
+    above = set(FUNCTIONAL) | {'exo_bringup'}
+    offenders = {str(p.relative_to(SRC)): sorted(imported_modules(p) & above)
+                 for p in SAFETY.rglob('*.py') if imported_modules(p) & above}
+    assert offenders == {}
+
+
+def test_guard_core_is_pure() -> None:
+    """The drive guard and the limits are pure (the offline loop and the tests use them)."""
+    ros = {'rclpy', 'exo_msgs', 'std_msgs', 'rosbags'}
+    for name in ('guard.py', 'limits.py', 'signals.py'):
+        assert not imported_modules(SAFETY / name) & ros, name
+
+
+def test_one_node_runtime() -> None:
+    """run_node, FaultLatch and the QoS profiles live once, in exo_safety.runtime: no package
+    keeps a runtime copy, no node module builds its own executor loop or QoS profile."""
+    copies = sorted(str(p.relative_to(SRC)) for p in SRC.glob('*/*/nodes/runtime.py'))
+    assert copies == []
+    offenders = []
+    for package in FUNCTIONAL:
+        for path in (SRC / package / package / 'nodes').glob('*.py'):
+            text = path.read_text(encoding='utf-8')
+            if 'EventsExecutor()' in text or 'QoSProfile(depth=50' in text \
+                    or 'class FaultLatch' in text:
+                offenders.append(str(path.relative_to(SRC)))
+    assert offenders == []

@@ -45,9 +45,9 @@ from std_msgs.msg import String
 from exo_metabolic.nodes.metabolic_estimator import BREATH_QOS
 from exo_metabolic.subject import SimulatedSubject, SubjectParams
 from exo_msgs.msg import AnkleSensors, BreathSample, TorqueSetpoint
-from exo_safety.runtime import run_node
+from exo_safety.runtime import CONTROL_QOS, run_node
 
-SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+SENSOR_QOS = CONTROL_QOS  # the loop-rate stream subscription QoS, defined once
 TRUTH_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STRIDE_SOURCES = ('sensors', 'setpoint')
