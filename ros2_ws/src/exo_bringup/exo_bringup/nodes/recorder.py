@@ -5,14 +5,16 @@ Parameters:
     ``output`` (bag directory, must not exist), ``storage`` (mcap or sqlite3),
     ``topics`` (entries 'name' for the known ankle topics or 'name:pkg/msg/Type'),
     ``metadata_json`` (a JSON object of strings written to the bag's custom_data: configuration,
-    seeds, git revision), ``flush_period_s`` (wall seconds between flushes, 0 = only at close),
+    seeds, git revision), ``flush_period_s`` (wall seconds between flushes, 0.01-1 s),
     ``fsync`` (also fsync the storage file at every flush: survives a power cut, not only a
     killed process).
 The bag is finalized (metadata.yaml written, mcap summary and footer) by
 :meth:`RecorderNode.close`, which ``main`` calls on shutdown (SIGINT, SIGTERM).
 
-Crash safety (SIGKILL, segfault, OOM kill): every ``flush_period_s`` the recorder makes what it
-holds durable in the OS, so a killed recorder loses at most the last period:
+Crash safety (SIGKILL, segfault, OOM kill): every ``flush_period_s`` of wall time, whatever the
+traffic (a timer on the steady clock, not the arrival of the next message), the recorder makes
+what it holds durable in the OS, so a killed recorder loses at most what it received in the last
+period (plus the flush in progress).
 
 * mcap: the rosbags writer keeps the current chunk in memory until 1 MiB and writes the summary
   and footer only at close. Each flush closes the pending chunk (chunk record plus its message
@@ -36,11 +38,13 @@ import json
 import os
 import pathlib
 import sqlite3
-import time
+import sys
+import threading
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -49,6 +53,7 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from ruamel.yaml import YAML
 
 from exo_bringup.bagio import ANKLE_TOPICS, typestore
+from exo_bringup.cliutil import EXIT_USAGE, one_line
 
 # depth 1000: one second of a 1 kHz topic can queue in the DDS reader while a flush runs
 RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -251,9 +256,9 @@ class RecorderNode(Node):
         self.declare_parameter('metadata_json', '{}', ParameterDescriptor(
             description='JSON object of strings for the bag custom_data', read_only=True))
         self.declare_parameter('flush_period_s', 1.0, ParameterDescriptor(
-            description='wall seconds between flushes to the file (0 = only at close); a killed '
-                        'recorder loses at most this much', read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)]))
+            description='wall seconds between flushes to the file, whatever the traffic; a '
+                        'killed recorder loses at most this much', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1.0)]))
         self.declare_parameter('fsync', False, ParameterDescriptor(
             description='fsync the bag at every flush (power-cut safety)', read_only=True))
         output = self.get_parameter('output').value
@@ -280,6 +285,8 @@ class RecorderNode(Node):
         self.closed = False
         self.counts: dict[str, int] = {}
         self.flushes = 0
+        self._lock = threading.Lock()  # the writer: callbacks, flush timer, close
+        self._dirty = False  # messages written since the last flush
         self._subs = []
         self._conns: list[Any] = []
         try:
@@ -296,28 +303,40 @@ class RecorderNode(Node):
         except BaseException:
             self.close()  # a shutdown during start-up still leaves a finalized (empty) bag
             raise
-        self._next_flush = time.monotonic() + self.flush_period_s
+        # a steady (wall) clock, not the node clock: flushes go on under sim time and idle
+        self._flush_timer = self.create_timer(self.flush_period_s, self._on_flush_timer,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _make_callback(self, topic: str, conn: object):
         writer = self._writer
         counts = self.counts
         clock = self.get_clock()
-        monotonic = time.monotonic
-        period = self.flush_period_s
+        lock = self._lock
 
         def callback(data: bytes) -> None:
-            writer.write(conn, clock.now().nanoseconds, data)
-            counts[topic] += 1
-            if period > 0.0 and monotonic() >= self._next_flush:
-                self._next_flush = monotonic() + period
-                self.flush()
+            with lock:
+                if self.closed:
+                    return
+                writer.write(conn, clock.now().nanoseconds, data)
+                counts[topic] += 1
+                self._dirty = True
 
         return callback
+
+    def _on_flush_timer(self) -> None:
+        """Every ``flush_period_s`` of wall time: flush when anything new was written."""
+        with self._lock:
+            if self._dirty and not self.closed:
+                try:
+                    self.flush()
+                except OSError as exc:  # disk full, ...: say so, keep recording
+                    self.get_logger().error(f'flush of {self.path} failed: {exc}')
 
     def flush(self) -> None:
         """Make everything received so far durable in the OS and refresh metadata.yaml."""
         if self.closed:
             return
+        self._dirty = False
         w = self._writer
         st = w.storage
         if self.storage == 'mcap':
@@ -336,17 +355,24 @@ class RecorderNode(Node):
 
     def close(self) -> None:
         """Finalize the bag (idempotent)."""
-        if not self.closed:
+        with self._lock:
+            if self.closed:
+                return
             self.closed = True
-            for sub in self._subs:
-                self.destroy_subscription(sub)
-            self._writer.close()
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        self._writer.close()
 
 
 def main(args: list[str] | None = None) -> None:
     from rclpy.experimental import EventsExecutor
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # noqa: BLE001 - malformed --ros-args: one line, exit 2
+        print(f'recorder: {one_line(exc)}', file=sys.stderr)
+        raise SystemExit(EXIT_USAGE) from None
     node = None
+    refused = ''
     try:
         node = RecorderNode()
         # The C++ event queue costs far less per message than the SingleThreadedExecutor's
@@ -359,15 +385,19 @@ def main(args: list[str] | None = None) -> None:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception:
+    except Exception as exc:  # noqa: BLE001 - the boundary: one line, exit 2
         if rclpy.ok():
-            raise
-        # the context was shut down (SIGINT) while the node was starting or spinning
+            # a refused configuration (existing output, unknown type, bad parameter value)
+            refused = f'recorder: {one_line(exc)}'
+        # else: the context was shut down (SIGINT) while the node was starting or spinning
     finally:
         if node is not None:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
+    if refused:
+        print(refused, file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
 
 
 if __name__ == '__main__':
