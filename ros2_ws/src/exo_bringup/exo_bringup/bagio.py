@@ -42,6 +42,7 @@ ANKLE_TOPICS: dict[str, str] = {
     '/exo/plant/faults': 'exo_msgs/msg/FaultStatus',
     '/exo/high_level/faults': 'exo_msgs/msg/FaultStatus',
     '/exo/low_level/faults': 'exo_msgs/msg/FaultStatus',
+    '/exo/drive/state': 'exo_msgs/msg/DriveState',
 }
 
 
