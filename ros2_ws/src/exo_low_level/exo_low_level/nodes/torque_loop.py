@@ -321,10 +321,15 @@ class TorqueLoopNode(FaultLatch, Node):
             setpoint = self._setpoints.get(self._latest_setpoint_tick)
             self.stale_count += 1
         self._last_commanded_tick = tick
-        flag, text = self._plausibility.check_measurements((
-            sensors.ankle_angle_rad, sensors.ankle_velocity_rad_s, sensors.pulley_angle_rad,
-            sensors.pulley_velocity_rad_s, sensors.motor_velocity_rad_s, sensors.torque_nm))
-        if flag:  # never fed to the controller (its learned state stays clean)
+        values = (sensors.ankle_angle_rad, sensors.ankle_velocity_rad_s,
+                  sensors.pulley_angle_rad, sensors.pulley_velocity_rad_s,
+                  sensors.motor_velocity_rad_s, sensors.torque_nm)
+        # non-finite samples are the core's (rejected and counted as FAULT_NONFINITE_INPUT);
+        # finite but physically impossible ones never reach the controller (its learned state
+        # stays clean)
+        flag, text = ((0, '') if not all(map(math.isfinite, values))
+                      else self._plausibility.check_measurements(values))
+        if flag:
             self.implausible_count += 1
             self._raise(flag, f'tick {tick}: {text}: zero command')
             self._zero_command(tick, flag, sensors.header)
