@@ -5,6 +5,7 @@ strike, e-stop, non-finite input rejection, watchdogs."""
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 from rclpy.parameter import Parameter
@@ -113,14 +114,35 @@ def _setpoint(tick: int, torque: float, stance: bool = True):
     return sp
 
 
+def test_loop_timeouts_cannot_exceed_the_safety_file(make_node, rclpy_context) -> None:
+    """The watchdog settings are bounded by safety.max_timeout_ticks (read-only, 10): a larger
+    value is refused at start and at run time, with the reason; the limit itself is read-only."""
+    with pytest.raises(ValueError, match='sensor_timeout_ticks 5000 refused: above the safety'):
+        TorqueLoopNode(context=rclpy_context,
+                       parameter_overrides=[Parameter('sensor_timeout_ticks', value=5000)])
+    node = make_node(TorqueLoopNode)
+    for name in ('sensor_timeout_ticks', 'setpoint_timeout_ticks'):
+        res = node.set_parameters([Parameter(name, value=11)])
+        assert not res[0].successful and 'above the safety file limit 10' in res[0].reason
+        assert node.get_parameter(name).value == 3
+        assert node.set_parameters([Parameter(name, value=10)])[0].successful
+    res = node.set_parameters([Parameter('safety.max_timeout_ticks', value=10000)])
+    assert not res[0].successful
+    assert node.get_parameter('safety.max_timeout_ticks').value == 10
+
+
 def test_loop_estop_latches_until_reset(make_node, spin_until) -> None:
+    from std_msgs.msg import String
     from std_srvs.srv import Trigger
-    # the test publishes at its own (wall-clock) pace: keep the sensor watchdog, which has its
-    # own tests, out of the e-stop sequence
-    make_node(TorqueLoopNode, parameter_overrides=[Parameter('sensor_timeout_ticks', value=5000)])
+    # the test publishes at its own (wall-clock) pace: at 10 Hz the sensor watchdog (its
+    # largest allowed setting, 10 ticks = 1 s; it has its own tests) stays out of the sequence
+    make_node(TorqueLoopNode, parameter_overrides=[Parameter('rate_hz', value=10.0),
+                                                   Parameter('sensor_timeout_ticks', value=10)])
     rig = Rig(make_node, spin_until)
     rig.connected(rig.sensor_pub)
     rig.connected(rig.setpoint_pub, 2)
+    estops: list = []
+    rig.node.create_subscription(String, '/exo/estop', estops.append, 10)
     estop = rig.node.create_client(Trigger, '/exo/low_level/estop')
     reset = rig.node.create_client(Trigger, '/exo/low_level/reset')
     assert spin_until(lambda: estop.service_is_ready() and reset.service_is_ready())
@@ -134,6 +156,8 @@ def test_loop_estop_latches_until_reset(make_node, spin_until) -> None:
     assert rig.commands[-1].desired_motor_velocity_rad_s > 0.0
     future = estop.call_async(Trigger.Request())
     assert spin_until(future.done) and future.result().success
+    # the e-stop reaches the drive too (it latches there, whatever happens to this node)
+    assert spin_until(lambda: len(estops) == 1) and 'torque_loop' in estops[0].data
     for k in (1, 2):
         tick(k)
         assert rig.commands[-1].desired_motor_velocity_rad_s == 0.0
@@ -153,13 +177,29 @@ def test_loop_nan_never_reaches_motor_and_stale_setpoint_unloads(make_node, spin
     rig.setpoint_pub.publish(_setpoint(0, 20.0))
     assert spin_until(lambda: len(rig.commands) == 1)
     assert rig.commands[0].desired_motor_velocity_rad_s == 0.0
-    assert rig.commands[0].fault_flags & 1
+    assert rig.commands[0].fault_flags & 1  # FAULT_NONFINITE_INPUT
     assert node.nonfinite_count == 1
+    # a finite but physically impossible sample: zero command, the controller never sees it
+    rig.sensor_pub.publish(sensors(1, True, torque=-1e6))
+    rig.setpoint_pub.publish(_setpoint(1, 20.0))
+    assert spin_until(lambda: len(rig.commands) == 2)
+    assert rig.commands[1].desired_motor_velocity_rad_s == 0.0
+    assert rig.commands[1].fault_flags & 16384  # FAULT_IMPLAUSIBLE_MEASUREMENT
+    assert node.implausible_count == 1 and node.nonfinite_count == 1
+    # a NaN setpoint with a good sample: the core rejects it (zero command)
+    rig.sensor_pub.publish(sensors(2, True, torque=5.0))
+    rig.setpoint_pub.publish(_setpoint(2, math.nan))
+    assert spin_until(lambda: len(rig.commands) == 3)
+    assert rig.commands[2].desired_motor_velocity_rad_s == 0.0
+    assert rig.commands[2].fault_flags & 1
+    assert node.nonfinite_count == 2
+    del rig.commands[:3]
     # setpoints stop: after setpoint_timeout_ticks (3) the loop commands slack tracking
-    for k in range(1, 6):
+    for k in range(3, 8):
         rig.sensor_pub.publish(sensors(k, True, torque=10.0, angle=0.0))
-    assert spin_until(lambda: len(rig.commands) >= 2)
-    stale = [c for c in rig.commands[1:]]
+    assert spin_until(lambda: len(rig.commands) == 2)
+    stale = list(rig.commands)
+    assert [c.tick for c in stale] == [6, 7]
     assert all(c.swing and c.fault_flags & 4 for c in stale)  # FAULT_STALE_SETPOINT
     assert all(c.desired_motor_velocity_rad_s < 0.0 for c in stale)  # unwinding
 
@@ -175,13 +215,42 @@ def test_loop_rejects_bad_gains_and_switches_controller(make_node) -> None:
     assert node.core._pending is not None and node.core._pending.controller_id == 'pd_dlrn'
 
 
-def test_plant_rejects_nonfinite_command_holds_motor_and_reports(make_node, spin_until) -> None:
+def record_applied(plant) -> list[float]:
+    """Wrap the plant's device so the test sees every motor command the drive applied."""
+    applied: list[float] = []
+    update = plant.device.update
+
+    def recording(dt_s: float, command_rad_s: float):
+        applied.append(command_rad_s)
+        return update(dt_s, command_rad_s)
+
+    plant.device.update = recording
+    return applied
+
+
+def arm_when_fresh(node, executor, prefix: str = '/exo', timeout_s: float = 20.0):
+    """Arm through the service; real-time arming needs a fresh accepted command stream, so a
+    refusal for that reason (a loaded machine) is retried until ``timeout_s``."""
+    from exo_safety.drive_client import arm_drive
+    deadline = time.monotonic() + timeout_s
+    while True:
+        ok, text = arm_drive(node, executor, prefix)
+        if ok or 'no plausible motor command' not in text or time.monotonic() > deadline:
+            return ok, text
+        executor.spin_once(timeout_sec=0.05)
+
+
+def test_plant_rejects_nonfinite_command_holds_motor_and_reports(make_node, executor,
+                                                                 spin_until) -> None:
     from rclpy.node import Node
 
     from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand
     from exo_plant_sim.nodes.ankle_plant import AnklePlantNode
+    from exo_safety.drive_client import arm_drive
+    from exo_safety.guard import DriveState
     plant = make_node(AnklePlantNode, parameter_overrides=[
         Parameter('model', value='full'), Parameter('autostart', value=False)])
+    applied = record_applied(plant)
     rig = make_node(Node, 'plant_rig')
     got: list = []
     faults: list = []
@@ -192,44 +261,87 @@ def test_plant_rejects_nonfinite_command_holds_motor_and_reports(make_node, spin
                       and plant._sensor_pub.get_subscription_count() >= 1)
     plant.kick()
     assert spin_until(lambda: len(got) == 1)
-    for k, value in enumerate((math.nan, math.inf, 1e9)):
+
+    def send(tick: int, value: float) -> None:
         cmd = MotorCommand()
-        cmd.tick = k
+        cmd.tick = tick
         cmd.desired_motor_velocity_rad_s = value
         pub.publish(cmd)
-        assert spin_until(lambda n=k: len(got) == n + 2)
-        assert got[-1].motor_velocity_rad_s == 0.0  # held
-        assert got[-1].fault_flags in (FaultStatus.FAULT_NONFINITE_INPUT,
-                                       FaultStatus.FAULT_OUT_OF_RANGE_COMMAND)
-    assert plant.rejected_commands == 3
+        assert spin_until(lambda: len(got) == tick + 2)
+
+    send(0, 50.0)  # disarmed (it starts so): a valid command is not applied
+    assert applied == [0.0] and plant.safety.guard.state is DriveState.DISARMED
+    ok, text = arm_drive(rig, executor, '/exo')
+    assert ok, text
+    for k, value in enumerate((math.nan, math.inf, 1e9), start=1):
+        send(k, value)
+        assert applied[-1] == 0.0  # held at zero
+    guard = plant.safety.guard
+    assert guard.rejected == 3 and guard.rejected_by_flag == {
+        FaultStatus.FAULT_NONFINITE_INPUT: 2, FaultStatus.FAULT_OUT_OF_RANGE_COMMAND: 1}
+    assert guard.state is DriveState.ARMED  # a refused command is dropped, not a stop
+    send(4, 50.0)  # armed: a valid command is applied as it is
+    assert applied == [0.0, 0.0, 0.0, 0.0, 50.0]
     assert spin_until(lambda: any(f.latched_flags & FaultStatus.FAULT_NONFINITE_INPUT
                                   and f.latched_flags & FaultStatus.FAULT_OUT_OF_RANGE_COMMAND
-                                  for f in faults))
+                                  and f.nonfinite_rejected_count == 2 for f in faults))
 
 
-def test_plant_realtime_watchdog_stops_motor_on_stale_commands(make_node, spin_until) -> None:
+def test_plant_realtime_watchdog_stops_motor_on_stale_commands(make_node, executor,
+                                                               spin_until) -> None:
+    """Real time: armed, the command stream dies -> protective stop within
+    safety.command_timeout_s of wall time, latched: commands that come back do not move the
+    motor, arming is refused until a reset."""
     from rclpy.node import Node
 
-    from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand
+    from exo_msgs.msg import AnkleSensors, DriveState, FaultStatus, MotorCommand
     from exo_plant_sim.nodes.ankle_plant import AnklePlantNode
+    from exo_safety.drive_client import arm_drive, reset_drive
+    from exo_safety.guard import DriveState as GuardState
+    # 0.1 s (not the 20 ms default): a loaded test machine must not trip it while armed
     plant = make_node(AnklePlantNode, parameter_overrides=[
         Parameter('mode', value='realtime'), Parameter('model', value='simple'),
-        Parameter('delay_s', value=0.0)])
+        Parameter('delay_s', value=0.0), Parameter('safety.command_timeout_s', value=0.1)])
+    applied = record_applied(plant)
     rig = make_node(Node, 'watchdog_rig')
     got: list = []
-    rig.create_subscription(AnkleSensors, '/exo/sensors', got.append, 1000)
+    states: list = []
+    echo = {'on': True}
     pub = rig.create_publisher(MotorCommand, '/exo/motor_command', 100)
+
+    def on_sample(msg: AnkleSensors) -> None:  # a controller stand-in
+        got.append(msg)
+        if echo['on']:
+            pub.publish(MotorCommand(tick=msg.tick, desired_motor_velocity_rad_s=50.0))
+
+    rig.create_subscription(AnkleSensors, '/exo/sensors', on_sample, 1000)
+    rig.create_subscription(DriveState, '/exo/drive/state', states.append, 10)
     assert spin_until(lambda: pub.get_subscription_count() >= 1 and len(got) > 0)
-    cmd = MotorCommand()
-    cmd.tick = got[-1].tick
-    cmd.desired_motor_velocity_rad_s = 50.0
-    pub.publish(cmd)  # one command, then silence
+    assert all(v == 0.0 for v in applied)  # disarmed so far, although commands flow
+    ok, text = arm_when_fresh(rig, executor)
+    assert ok, text
+    assert spin_until(lambda: 50.0 in applied)
+    echo['on'] = False  # the controller dies
     assert spin_until(lambda: plant.stale_count > 0, timeout_s=5.0)
     assert plant.latched_flags & FaultStatus.FAULT_STALE_COMMAND
-    n = len(got)
-    # 100 ticks (0.2 s) after the stop the velocity loop (tau 3.2 ms) has decayed to nothing
-    assert spin_until(lambda: len(got) > n + 100, timeout_s=5.0)
+    assert plant.safety.guard.state is GuardState.STOPPED
+    assert spin_until(lambda: any(s.state == DriveState.STATE_STOPPED
+                                  and s.stop_flags & FaultStatus.FAULT_STALE_COMMAND
+                                  for s in states))
+    n = len(applied)
+    echo['on'] = True  # it comes back: the stop stays latched
+    assert spin_until(lambda: len(applied) > n + 50, timeout_s=5.0)
+    assert all(v == 0.0 for v in applied[n:])
+    # 50 ticks (0.1 s) after the stop the velocity loop (tau 3.2 ms) has decayed to nothing
     assert abs(got[-1].motor_velocity_rad_s) < 1e-6  # motor stopped
+    ok, text = arm_drive(rig, executor)
+    assert not ok and 'reset first' in text
+    ok, text = reset_drive(rig, executor)
+    assert ok, text
+    ok, text = arm_when_fresh(rig, executor)
+    assert ok, text
+    n = len(applied)
+    assert spin_until(lambda: 50.0 in applied[n:])
 
 
 def test_loop_sensor_watchdog_runs_per_timeout_and_stops_motor(make_node, spin_until) -> None:

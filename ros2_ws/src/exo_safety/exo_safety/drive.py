@@ -86,7 +86,11 @@ class DriveSafety:
         ok, text = self.guard.arm(self.now_s())
         response.success, response.message = ok, text
         log = self.node.get_logger()
-        (log.warning if ok else log.error)(f'arm request: {text}')
+        # one call site per severity: rclpy refuses a severity change at one call site
+        if ok:
+            log.warning(f'arm request: {text}')
+        else:
+            log.error(f'arm request: {text}')
         self.publish_state()
         return response
 
