@@ -144,13 +144,105 @@ def write_state_file(path: str | os.PathLike, state: dict) -> None:
     os.replace(tmp, path)
 
 
+#: a state file larger than this is refused (a 32-evaluation run writes ~30 kB)
+MAX_STATE_BYTES = 64 * 1024 * 1024
+#: version of the hilo_optimizer state file (2: JSON data only, optimizer rebuilt by re-telling)
+HILO_STATE_VERSION = 2
+
+
+def _refuse_constant(name: str) -> float:
+    raise ValueError(f'non-finite number {name} in the state file')
+
+
 def read_state_file(path: str | os.PathLike) -> dict | None:
-    """The state written by :func:`write_state_file`, or None when there is none yet."""
+    """The state written by :func:`write_state_file`, or None when there is none yet.
+
+    Raises:
+        ValueError: not UTF-8 JSON, not an object, NaN/Infinity, or larger than
+            :data:`MAX_STATE_BYTES` (the reason is in the message).
+        OSError: the file exists but cannot be read.
+    """
     try:
-        with open(os.fspath(path), encoding='utf-8') as f:
-            return json.load(f)
+        with open(os.fspath(path), 'rb') as f:
+            data = f.read(MAX_STATE_BYTES + 1)
     except FileNotFoundError:
         return None
+    if len(data) > MAX_STATE_BYTES:
+        raise ValueError(f'larger than {MAX_STATE_BYTES} bytes')
+    try:
+        state = json.loads(data.decode('utf-8'), parse_constant=_refuse_constant)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f'not UTF-8 text ({exc.reason} at byte {exc.start})') from None
+    except RecursionError:
+        raise ValueError('JSON nested too deeply') from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f'not JSON ({exc.msg} at line {exc.lineno} column {exc.colno})'
+                         ) from None
+    if not isinstance(state, dict):
+        raise ValueError(f'a state file holds a JSON object, this one a {type(state).__name__}')
+    return state
+
+
+def _number_list(value: object, what: str, n: int | None = None) -> list[float]:
+    if not (isinstance(value, list) and (n is None or len(value) == n) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in value)):
+        raise ValueError(f'{what} must be a list of {n or "some"} finite numbers, '
+                         f'got {value!r:.80}')
+    return [float(v) for v in value]
+
+
+def load_hilo_state(state: dict, algorithm: str) -> AskTellOptimizer:
+    """Check a hilo_optimizer state (:func:`read_state_file`) and rebuild its optimizer.
+
+    The state is data: seed, comfort bounds, the optimizer's construction and the evaluated
+    (condition, cost) history; the optimizer is rebuilt fresh and told that history again
+    (:meth:`AskTellOptimizer.from_state_dict`), and the node's evaluation records must be that
+    same history, one record per told evaluation, in order.
+
+    Raises:
+        ValueError: with the reason, for any field that is missing, of the wrong type or
+            inconsistent (another algorithm or version, records that disagree with the history).
+    """
+    if state.get('version') != HILO_STATE_VERSION:
+        raise ValueError(f'state version {state.get("version")!r} is not {HILO_STATE_VERSION} '
+                         f'(older states held a pickled optimizer and are not loaded)')
+    if state.get('algorithm') != algorithm:
+        raise ValueError(f'state is for algorithm {state.get("algorithm")!r}, not {algorithm!r}')
+    seed = state.get('seed')
+    if not (isinstance(seed, int) and not isinstance(seed, bool)):
+        raise ValueError(f'seed must be an integer, got {seed!r:.80}')
+    _number_list(state.get('lower_psi'), 'lower_psi', 4)
+    _number_list(state.get('upper_psi'), 'upper_psi', 4)
+    opt = AskTellOptimizer.from_state_dict(state.get('optimizer'))  # type: ignore[arg-type]
+    if opt.algorithm != algorithm:
+        raise ValueError(f'optimizer state is {opt.algorithm!r}, not {algorithm!r}')
+    records = state.get('evaluations')
+    if not isinstance(records, list) or len(records) != opt.n_evaluations:
+        raise ValueError(f'evaluations must list the {opt.n_evaluations} told evaluations, got '
+                         f'{len(records) if isinstance(records, list) else records!r:.80}')
+    for i, (rec, (x, cost)) in enumerate(zip(records, opt.history)):
+        if not isinstance(rec, dict) or rec.get('index') != i or not isinstance(
+                rec.get('refused'), bool):
+            raise ValueError(f'evaluation record {i} is malformed: {rec!r:.80}')
+        psi = _number_list(rec.get('psi'), f'evaluation {i} psi', x.size)
+        c = rec.get('cost_w')
+        if psi != x.tolist() or not isinstance(c, (int, float)) or float(c) != cost:
+            raise ValueError(f'evaluation record {i} disagrees with the optimizer history')
+    _number_list(state.get('gen_costs', []), 'gen_costs')
+    refused = state.get('refused', [])
+    if not (isinstance(refused, list) and all(
+            isinstance(r, list) and len(r) == 2 and isinstance(r[1], str) for r in refused)):
+        raise ValueError('refused must be a list of [psi, reason]')
+    for r in refused:
+        _number_list(r[0], 'refused psi', 4)
+    validation = state.get('validation') or []
+    if not (isinstance(validation, list) and all(isinstance(v, dict) for v in validation)):
+        raise ValueError('validation must be a list of session records')
+    run_index = state.get('run_index', 0)
+    if not (isinstance(run_index, int) and not isinstance(run_index, bool) and run_index >= 0):
+        raise ValueError(f'run_index must be an integer >= 0, got {run_index!r:.80}')
+    return opt
 
 
 @dataclasses.dataclass(frozen=True)

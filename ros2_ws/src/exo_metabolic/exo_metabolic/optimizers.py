@@ -9,7 +9,12 @@ time (one 2-minute walking condition each):
   every ``tell`` - the list may have one element or a whole generation),
 * ``tell(candidates, costs)`` takes the costs of any subset of them (one at a time is fine),
 * ``best`` is the best evaluated ``(x, cost)``, ``recommended()`` the thesis' optimized condition,
-* ``state_dict()`` / ``from_state_dict()`` save and resume (JSON-serializable dicts).
+* ``state_dict()`` / ``from_state_dict()`` save and resume. A state is data, never code: how the
+  optimizer was built (x0, step or simplex, bounds, the generator's initial state) and the
+  evaluated (candidate, cost) history in the order it was told. Resuming builds a fresh optimizer
+  the same way and tells it that history again, checking that every recorded candidate is the one
+  the fresh optimizer asks (bit for bit), so the resumed run continues exactly as an
+  uninterrupted one; a state that fails any check is refused with the reason (ValueError).
 
 Every candidate lies inside the bounds (the comfort bounds of the assistance): Nelder-Mead clips
 its trial points like scipy does; CMA-ES uses pycma's ``BoundTransform`` (the boundary handling
@@ -19,9 +24,8 @@ pycma recommends), which maps every sample into the box.
 from __future__ import annotations
 
 import abc
-import base64
+import copy
 import math
-import pickle
 from collections.abc import Sequence
 
 import numpy as np
@@ -101,22 +105,94 @@ class AskTellOptimizer(abc.ABC):
     def _history_state(self) -> list:
         return [[x.tolist(), c] for x, c in self.history]
 
-    def _load_history(self, h: list) -> None:
-        self.history = [(np.asarray(x, dtype=float), float(c)) for x, c in h]
-
     @abc.abstractmethod
+    def _construction(self) -> dict:
+        """The arguments that rebuild this optimizer fresh (JSON-serializable)."""
+
     def state_dict(self) -> dict:
-        """Everything needed to resume (JSON-serializable)."""
+        """Everything needed to resume (JSON data: construction and told history)."""
+        return {'format': STATE_FORMAT, 'version': STATE_VERSION, 'algorithm': self.algorithm,
+                'construction': self._construction(), 'history': self._history_state()}
 
     @staticmethod
     def from_state_dict(state: dict) -> AskTellOptimizer:
-        """Rebuild :class:`CmaEs` or :class:`NelderMead` from :meth:`state_dict`."""
+        """Rebuild :class:`CmaEs` or :class:`NelderMead` from :meth:`state_dict`.
+
+        Raises:
+            ValueError: the state is malformed, from another format version, or its history is
+                not what a fresh optimizer built from it asks (edited or foreign state).
+        """
+        if not isinstance(state, dict):
+            raise ValueError(f'optimizer state must be a JSON object, got {type(state).__name__}')
         alg = state.get('algorithm')
-        if alg == 'cmaes':
-            return CmaEs._from_state(state)
-        if alg == 'nelder-mead':
-            return NelderMead._from_state(state)
-        raise ValueError(f'unknown algorithm in state: {alg!r}')
+        if alg not in ALGORITHMS:
+            raise ValueError(f'unknown algorithm in state: {alg!r}')
+        if state.get('format') != STATE_FORMAT or state.get('version') != STATE_VERSION:
+            raise ValueError(f'optimizer state format {state.get("format")!r} version '
+                             f'{state.get("version")!r} is not {STATE_FORMAT!r} version '
+                             f'{STATE_VERSION}')
+        con = state.get('construction')
+        if not isinstance(con, dict):
+            raise ValueError('optimizer state has no construction object')
+        try:
+            opt: AskTellOptimizer = (CmaEs if alg == 'cmaes' else NelderMead)._from_construction(
+                con)
+        except (TypeError, KeyError, IndexError, OverflowError) as exc:
+            raise ValueError(f'malformed {alg} construction in state: {exc!r}') from None
+        opt.retell(_history_of(state.get('history'), opt.n))
+        return opt
+
+    def retell(self, history: Sequence[tuple[np.ndarray, float]]) -> None:
+        """Tell a recorded history again, in order; each candidate must be one asked now."""
+        for i, (x, cost) in enumerate(history):
+            pending = self.ask()
+            match = [p for p in pending if p.shape == x.shape and np.array_equal(p, x)]
+            if not match:
+                raise ValueError(f'state history entry {i} ({x.tolist()}) is not a candidate the '
+                                 f'rebuilt optimizer asks: the state was edited, or written with '
+                                 f'other settings or library versions')
+            self.tell([match[0]], [cost])
+
+
+#: format tag and version of :meth:`AskTellOptimizer.state_dict`
+STATE_FORMAT = 'exo_metabolic.ask_tell_state'
+STATE_VERSION = 2
+#: told evaluations a state may hold (a HILO run has tens)
+MAX_HISTORY = 100_000
+
+
+def _finite_vector(value: object, what: str, n: int | None = None) -> np.ndarray:
+    if not (isinstance(value, list) and all(isinstance(v, (int, float))
+                                            and not isinstance(v, bool) for v in value)):
+        raise ValueError(f'{what} must be a list of numbers, got {value!r:.80}')
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)) or (n is not None and arr.shape != (n,)) or arr.size == 0:
+        raise ValueError(f'{what} must be {n or "some"} finite numbers, got {value!r:.80}')
+    return arr
+
+
+def _bounds_of(value: object, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+    if value is None:
+        return None
+    if not (isinstance(value, list) and len(value) == 2):
+        raise ValueError(f'bounds must be null or [lower, upper], got {value!r:.80}')
+    return _finite_vector(value[0], 'lower bound', n), _finite_vector(value[1], 'upper bound', n)
+
+
+def _history_of(value: object, n: int) -> list[tuple[np.ndarray, float]]:
+    if not (isinstance(value, list) and len(value) <= MAX_HISTORY):
+        raise ValueError(f'history must be a list of at most {MAX_HISTORY} [candidate, cost]')
+    out = []
+    for i, item in enumerate(value):
+        if not (isinstance(item, list) and len(item) == 2):
+            raise ValueError(f'history entry {i} must be [candidate, cost], got {item!r:.80}')
+        x = _finite_vector(item[0], f'history entry {i} candidate', n)
+        cost = item[1]
+        if not (isinstance(cost, (int, float)) and not isinstance(cost, bool)
+                and math.isfinite(cost)):
+            raise ValueError(f'history entry {i} cost must be a finite number, got {cost!r:.80}')
+        out.append((x, float(cost)))
+    return out
 
 
 def _find(pending: list[np.ndarray], done: list, x: np.ndarray) -> int:
@@ -177,6 +253,7 @@ class NelderMead(AskTellOptimizer):
             lo, hi = self.bounds
             sim = np.clip(np.where(sim > hi, 2 * hi - sim, sim), lo, hi)
         self.sim = sim
+        self._sim0 = sim.copy()  # rebuilds a fresh optimizer on resume
         self.fsim = np.full(n + 1, np.inf)
         self.iterations = 0
         self.phase = 'init'
@@ -294,48 +371,26 @@ class NelderMead(AskTellOptimizer):
             raise RuntimeError(f'unknown phase {self.phase!r}')
 
     # --- persistence ---------------------------------------------------------------------------
-    def state_dict(self) -> dict:
+    def _construction(self) -> dict:
         b = self.bounds
-        return {
-            'algorithm': self.algorithm,
-            'coefficients': list(self.coefficients),
-            'bounds': None if b is None else [b[0].tolist(), b[1].tolist()],
-            'sim': self.sim.tolist(),
-            'fsim': [None if not math.isfinite(f) else float(f) for f in self.fsim],
-            'iterations': self.iterations,
-            'phase': self.phase,
-            'pending': [p.tolist() for p in self._pending],
-            'pending_costs': list(self._costs),
-            'xbar': self._xbar.tolist(),
-            'xr': self._xr.tolist(),
-            'fxr': None if not math.isfinite(self._fxr) else self._fxr,
-            'history': self._history_state(),
-        }
+        return {'initial_simplex': self._sim0.tolist(), 'coefficients': list(self.coefficients),
+                'bounds': None if b is None else [b[0].tolist(), b[1].tolist()]}
 
     @classmethod
-    def _from_state(cls, s: dict) -> NelderMead:
-        if s['phase'] not in ('init', 'reflect', 'expand', 'contract_out', 'contract_in',
-                              'shrink'):
-            raise ValueError(f'unknown Nelder-Mead phase {s["phase"]!r}')
-        sim = np.asarray(s['sim'], dtype=float)
-        rho, chi, psi, sigma = s['coefficients']
-        self = cls(sim[0], initial_simplex=sim, bounds=s['bounds'], reflection=rho,
-                   expansion=chi, contraction=psi, shrink=sigma)
-        self.sim = sim
-        self.fsim = np.array([math.inf if f is None else f for f in s['fsim']], dtype=float)
-        self.iterations = int(s['iterations'])
-        self.phase = s['phase']
-        self._pending = [np.asarray(p, dtype=float) for p in s['pending']]
-        self._costs = [None if c is None else float(c) for c in s['pending_costs']]
-        self._xbar = np.asarray(s['xbar'], dtype=float)
-        self._xr = np.asarray(s['xr'], dtype=float)
-        self._fxr = math.inf if s['fxr'] is None else float(s['fxr'])
-        self._load_history(s['history'])
-        return self
+    def _from_construction(cls, con: dict) -> NelderMead:
+        sim = con['initial_simplex']
+        if not (isinstance(sim, list) and 2 <= len(sim) <= 1001):
+            raise ValueError(f'initial_simplex must be N+1 vertices, got {sim!r:.80}')
+        n = len(sim) - 1
+        vertices = np.array([_finite_vector(v, 'simplex vertex', n) for v in sim])
+        coefficients = _finite_vector(con['coefficients'], 'coefficients', 4)
+        rho, chi, psi, sigma = (float(c) for c in coefficients)
+        return cls(vertices[0], initial_simplex=vertices, bounds=_bounds_of(con['bounds'], n),
+                   reflection=rho, expansion=chi, contraction=psi, shrink=sigma)
 
 
 class _Randn:
-    """Picklable ``randn(lam, n)`` for pycma drawing from an injected Generator."""
+    """``randn(lam, n)`` for pycma drawing from an injected Generator."""
 
     def __init__(self, rng: np.random.Generator) -> None:
         self.rng = rng
@@ -377,6 +432,12 @@ class CmaEs(AskTellOptimizer):
         s0 = np.broadcast_to(np.asarray(sigma0, dtype=float), (self.n,))
         if not (np.all(np.isfinite(s0)) and np.all(s0 > 0)):
             raise ValueError(f'sigma0 must be finite and > 0, got {sigma0!r}')
+        if not isinstance(rng.bit_generator, np.random.PCG64):
+            raise ValueError('CmaEs needs a PCG64 Generator (np.random.default_rng) so a state '
+                             'file can rebuild it')
+        # the generator's state before any draw: a resumed run rebuilds it and re-tells
+        self._rng_state0 = copy.deepcopy(rng.bit_generator.state)
+        self._x0, self._sigma0 = x0.copy(), s0.copy()
         self.popsize = default_popsize(self.n) if popsize is None else int(popsize)
         if self.popsize < 2:
             raise ValueError(f'popsize must be >= 2, got {popsize!r}')
@@ -430,31 +491,39 @@ class CmaEs(AskTellOptimizer):
         generation', i.e. after four told generations)."""
         return self.mean
 
-    def state_dict(self) -> dict:
-        """Includes pycma's state pickled (base64): load only state files you wrote."""
-        return {
-            'algorithm': self.algorithm,
-            'popsize': self.popsize,
-            'bounds': None if self.bounds is None else [b.tolist() for b in self.bounds],
-            'generation': self.generation,
-            'gen': [x.tolist() for x in self._gen],
-            'gen_costs': list(self._costs),
-            'history': self._history_state(),
-            'es_pickle_b64': base64.b64encode(pickle.dumps(self._es)).decode('ascii'),
-        }
+    def _construction(self) -> dict:
+        return {'x0': self._x0.tolist(), 'sigma0': self._sigma0.tolist(), 'popsize': self.popsize,
+                'bounds': None if self.bounds is None else [b.tolist() for b in self.bounds],
+                'rng_state': copy.deepcopy(self._rng_state0)}
 
     @classmethod
-    def _from_state(cls, s: dict) -> CmaEs:
-        self = cls.__new__(cls)
-        es = pickle.loads(base64.b64decode(s['es_pickle_b64']))
-        AskTellOptimizer.__init__(self, int(es.N), s['bounds'])
-        self._es = es
-        self.popsize = int(s['popsize'])
-        self.generation = int(s['generation'])
-        self._gen = [np.asarray(x, dtype=float) for x in s['gen']]
-        self._costs = [None if c is None else float(c) for c in s['gen_costs']]
-        self._load_history(s['history'])
-        return self
+    def _from_construction(cls, con: dict) -> CmaEs:
+        x0 = _finite_vector(con['x0'], 'x0')
+        if not 2 <= x0.size <= 1000:
+            raise ValueError(f'x0 must have 2 to 1000 elements, got {x0.size}')
+        sigma0 = _finite_vector(con['sigma0'], 'sigma0', x0.size)
+        popsize = con['popsize']
+        if not (isinstance(popsize, int) and not isinstance(popsize, bool)
+                and 2 <= popsize <= 100_000):
+            raise ValueError(f'popsize must be an integer in [2, 100000], got {popsize!r:.80}')
+        return cls(x0, sigma0, _bounds_of(con['bounds'], x0.size), popsize,
+                   rng=_generator_from_state(con['rng_state']))
+
+
+def _generator_from_state(state: object) -> np.random.Generator:
+    """A PCG64 Generator set to a recorded ``bit_generator.state`` (plain ints, checked)."""
+    if not (isinstance(state, dict) and state.get('bit_generator') == 'PCG64'
+            and isinstance(state.get('state'), dict)
+            and all(isinstance(state['state'].get(k), int) and state['state'][k] >= 0
+                    for k in ('state', 'inc'))
+            and all(isinstance(state.get(k), int) for k in ('has_uint32', 'uinteger'))):
+        raise ValueError(f'rng_state must be a PCG64 bit generator state, got {state!r:.80}')
+    rng = np.random.Generator(np.random.PCG64())
+    try:
+        rng.bit_generator.state = state
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f'rng_state refused by numpy: {exc}') from None
+    return rng
 
 
 def make_optimizer(algorithm: str, x0, sigma0, bounds, rng: np.random.Generator

@@ -204,7 +204,7 @@ def test_out_of_bounds_and_refused_candidates_are_never_applied(rig, tmp_path):
     state = tmp_path / 'nm.json'
     upper = [45.0, 120.0, 40.0, 40.0]
     write_state_file(state, {
-        'version': 1, 'algorithm': 'nelder-mead', 'seed': 0, 'generator': 'spline',
+        'version': 2, 'algorithm': 'nelder-mead', 'seed': 0, 'generator': 'spline',
         'lower_psi': list(COMFORT_LOWER_PSI), 'upper_psi': list(COMFORT_UPPER_PSI),
         'evaluation_s': 120.0, 'run_index': 0, 'optimizer': nm.state_dict(), 'evaluations': [],
         'gen_costs': [], 'refused': [], 'validation': []})
@@ -341,7 +341,7 @@ def test_validation_protocol_order(rig, tmp_path):
 def test_state_file_of_another_algorithm_is_not_overwritten(rig, tmp_path):
     state = tmp_path / 'state.json'
     nm = NelderMead(np.array(THESIS_INITIAL_PSI), initial_step=10.0)
-    content = {'version': 1, 'algorithm': 'nelder-mead', 'optimizer': nm.state_dict()}
+    content = {'version': 2, 'algorithm': 'nelder-mead', 'optimizer': nm.state_dict()}
     write_state_file(state, content)
     r = rig()
     node = r.start(algorithm='cmaes', state_file=str(state))

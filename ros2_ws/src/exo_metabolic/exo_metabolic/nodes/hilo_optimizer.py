@@ -19,10 +19,12 @@ Each evaluation (ch. 7.2.6):
    breaths: ``n_breaths < min_breaths`` or ``rate_w <= 0``, the estimator's no-estimate
    convention) or without an answer is repeated, up to ``max_repeats`` windows, then the node
    stops in state ``fault`` (``~/start`` resumes);
-4. the estimated rate is told to the optimizer and the resumable state (optimizer state, every
-   evaluation, refused candidates) is written atomically to ``state_file``: a node started on an
-   existing state file resumes where it was (an asked but unfinished candidate is evaluated
-   again).
+4. the estimated rate is told to the optimizer and the resumable state is written atomically
+   to ``state_file`` (JSON data only: seed, comfort bounds, how the optimizer was built, every
+   evaluated (condition, cost) in order, refused candidates): a node started on an existing state
+   file rebuilds the optimizer fresh, tells it that history again and resumes where it was (an
+   asked but unfinished candidate is evaluated again); a state file that fails any check
+   (:func:`exo_metabolic.hilo.load_hilo_state`) is refused with the reason, never overwritten.
 
 Skipped (refused or out-of-bounds) candidates still need a cost for the optimizer to continue:
 they are told ``refused_cost_factor`` times the worst measured cost (a penalty, recorded as such;
@@ -59,7 +61,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from exo_metabolic.hilo import (
+    HILO_STATE_VERSION,
     THESIS_VALIDATION_SEQUENCE,
+    load_hilo_state,
     read_state_file,
     validation_schedule,
     write_state_file,
@@ -76,7 +80,7 @@ from exo_metabolic.subject import (
 from exo_msgs.msg import MetabolicEstimate, OptimizerStatus
 from exo_safety.runtime import run_node
 
-STATE_VERSION = 1
+STATE_VERSION = HILO_STATE_VERSION
 #: node parameter value -> optimizers.ALGORITHMS name
 ALGORITHM_NAMES = {'cmaes': 'cmaes', 'nelder_mead': 'nelder-mead', 'nelder-mead': 'nelder-mead'}
 #: ch. 7.2.2 spline parameters (phi) in psi order, as named by the target's generator
@@ -248,25 +252,25 @@ class HiloOptimizerNode(Node):
         try:
             state = read_state_file(self.state_file)
         except (OSError, ValueError) as exc:
-            self._fault(f'cannot read state file {self.state_file!r}: {exc}')
+            self._fault(f'state file {self.state_file!r} refused: cannot read it: {exc}')
             return
         if state is None:
             self.get_logger().info(f'new run, state file {self.state_file}')
             self._write_state()
             return
-        if state.get('version') != STATE_VERSION or state.get('algorithm') != self.algorithm:
-            self._fault(f'state file {self.state_file!r} is for algorithm '
-                        f'{state.get("algorithm")!r} (version {state.get("version")!r}), not '
-                        f'{self.algorithm!r}: not overwritten')
+        try:
+            opt = load_hilo_state(state, self.algorithm)
+        except ValueError as exc:
+            self._fault(f'state file {self.state_file!r} refused: {exc}; not overwritten')
             return
-        if state.get('seed') != self.seed:
-            self.get_logger().warning(f'state file seed {state.get("seed")} != seed '
+        if state['seed'] != self.seed:
+            self.get_logger().warning(f'state file seed {state["seed"]} != seed '
                                       f'{self.seed}: resuming the saved run')
-        if (not np.allclose(state.get('lower_psi'), self.lower)
-                or not np.allclose(state.get('upper_psi'), self.upper)):
+        if (not np.allclose(state['lower_psi'], self.lower)
+                or not np.allclose(state['upper_psi'], self.upper)):
             self.get_logger().warning('comfort bounds changed since the state was written: '
                                       'candidates outside the new bounds are skipped')
-        self.opt = AskTellOptimizer.from_state_dict(state['optimizer'])
+        self.opt = opt
         self.records = list(state.get('evaluations', []))
         self.gen_costs = [float(c) for c in state.get('gen_costs', [])]
         self.refused = {tuple(float(v) for v in k): r for k, r in state.get('refused', [])}
@@ -569,9 +573,9 @@ class HiloOptimizerNode(Node):
                 continue
             try:
                 state = read_state_file(files[alg])
-                if state is None or state.get('algorithm') != alg:
+                if state is None:
                     raise ValueError(f'no {alg} state in {files[alg]!r}')
-                out[label] = AskTellOptimizer.from_state_dict(state['optimizer']).recommended()
+                out[label] = load_hilo_state(state, alg).recommended()
             except (OSError, ValueError, KeyError) as exc:
                 self.get_logger().warning(f'validation {label}: {exc}')
         return out
