@@ -34,8 +34,13 @@ def _graph(make_node, plant_overrides=()):
     return plant, ctrl
 
 
-def test_lockstep_graph_reproduces_the_offline_loop(make_node, spin_until):
-    plant_node, ctrl_node = _graph(make_node)
+def test_lockstep_graph_reproduces_the_offline_loop(make_node, executor, spin_until):
+    from exo_safety.drive_client import arm_drive
+    from exo_safety.guard import DriveState
+    plant_node, ctrl_node = _graph(make_node, [Parameter('autostart', value=False)])
+    assert plant_node.safety.guard.state is DriveState.DISARMED  # a drive starts disarmed
+    ok, text = arm_drive(ctrl_node, executor, '/arm')  # as the graph runner does
+    assert ok, text
     states: dict[int, list[float]] = {}
     reports = []
     ctrl_node.create_subscription(exo_msgs.ArmState, '/arm/state',
@@ -43,6 +48,8 @@ def test_lockstep_graph_reproduces_the_offline_loop(make_node, spin_until):
                                   50)
     ctrl_node.create_subscription(exo_msgs.ArmState, '/arm/controller_state',
                                   lambda m: reports.append(m), 50)
+    assert spin_until(lambda: plant_node._state_pub.get_subscription_count() >= 2)
+    plant_node.kick()
     assert spin_until(lambda: len(states) > N_TICKS, timeout_s=30.0)
     plant_node.shutdown()
     # the same cores, offline, with the nodes' defaults
@@ -69,8 +76,11 @@ def test_invalid_settings_are_refused_and_valid_ones_applied(make_node):
     assert ctrl.core.a_r_m < a_r
 
 
-def test_bad_commands_are_rejected_with_zero_torque(make_node, spin_until):
+def test_bad_commands_are_rejected_with_zero_torque(make_node, executor, spin_until):
+    from exo_safety.drive_client import arm_drive
     plant = make_node(ArmPlantNode, parameter_overrides=[Parameter('autostart', value=False)])
+    ok, text = arm_drive(plant, executor, '/arm')  # armed: zero torque is the rejection's
+    assert ok, text
     plant.kick()
     q0 = plant.plant.q.copy()
     pub = plant.create_publisher(exo_msgs.ArmCommand, '/arm/command', 10)
