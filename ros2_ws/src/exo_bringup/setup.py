@@ -14,6 +14,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob.glob('config/*.yaml')),
         ('share/' + PACKAGE + '/launch', glob.glob('launch/*.launch.py')),
+        ('share/' + PACKAGE + '/layouts', glob.glob('layouts/*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -26,7 +27,8 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder = exo_bringup.entry:recorder',
-            'graph = exo_bringup.entry:graph'
+            'graph = exo_bringup.entry:graph',
+            'live_view = exo_bringup.entry:live_view',
         ],
     },
 )

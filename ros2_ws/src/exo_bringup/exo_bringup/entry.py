@@ -21,3 +21,8 @@ def recorder() -> int:
 def graph() -> int:
     from exo_bringup.graph import main
     return int(main() or 0)
+
+
+def live_view() -> int:
+    from exo_bringup.nodes.live_view import main
+    return int(main() or 0)
