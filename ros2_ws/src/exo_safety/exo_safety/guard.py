@@ -238,9 +238,9 @@ class DriveGuard:
             return self._reject(FAULT_TICK_IMPLAUSIBLE,
                                 f'command tick {tick} does not answer a recent sample (newest '
                                 f'{newest_sample_tick}, lag <= {limits.max_command_lag_ticks})')
-        if tick < self._command_tick:
+        if tick <= self._command_tick:  # a repeat must not extend freshness either
             return self._reject(FAULT_TICK_IMPLAUSIBLE,
-                                f'command tick {tick} older than the last accepted '
+                                f'command tick {tick} not newer than the last accepted '
                                 f'{self._command_tick}')
         self.accepted += 1
         self._reject_flag = 0
