@@ -1,30 +1,39 @@
 # SPDX-License-Identifier: Apache-2.0
 """Stride segmentation and the thesis' tracking metrics, from offline traces or from a bag.
 
-Metrics (thesis ch. 4.2.5): RMS error of each stride, their mean and SD (N m and % of the peak
-desired torque), and the RMS error of the average stride. Strides begin at the detected heel
+Metrics (thesis ch. 4.2.5): RMS error of each stride, their mean and SD (N m and % of peak), and
+the RMS error of the average stride. "% of peak" is Table 4.5's: over the peak of the average
+desired stride (``peak_desired_nm``); the highest instantaneous desired torque is reported apart
+(``peak_desired_instantaneous_nm``). Strides begin at the detected heel
 strikes (the setpoints' stride_index); samples before the first heel strike are not part of any
 stride, and the stride in progress when the run stopped is dropped.
 """
 
 from __future__ import annotations
 
-import math
 import pathlib
 from typing import Any
 
 import numpy as np
 
+from exo_bringup import stats
 from exo_bringup.bagio import Bag, read_messages
 from exo_low_level.core.metrics import average_stride_rmse_nm, stride_rmse_nm
 
-BEFORE_FIRST_HEEL_STRIKE_S = 1e8  # setpoints carry min(time since heel strike, 1e9)
+# Before the first heel strike setpoints and traces carry NaN; bags recorded before that change
+# carry the placeholder min(time since heel strike, 1e9), read as "no heel strike yet" too
+BEFORE_FIRST_HEEL_STRIKE_S = 1e8
 
 
 def segment_strides(stride_index: np.ndarray, time_since_hs_s: np.ndarray,
                     *signals: np.ndarray) -> list[tuple[np.ndarray, ...]]:
-    """Split per-tick signals into complete strides: [(signal0_stride, signal1_stride, ...)]."""
-    valid = np.asarray(time_since_hs_s) < BEFORE_FIRST_HEEL_STRIKE_S
+    """Split per-tick signals into complete strides: [(signal0_stride, signal1_stride, ...)].
+
+    Samples whose time since heel strike is not a time (NaN or inf before the first heel strike,
+    or an old bag's 1e9 placeholder) belong to no stride.
+    """
+    since = np.asarray(time_since_hs_s, float)
+    valid = np.isfinite(since) & (since < BEFORE_FIRST_HEEL_STRIKE_S)
     idx = np.asarray(stride_index)
     out = []
     strides = np.unique(idx[valid])
@@ -42,9 +51,8 @@ def tracking_metrics(strides: list[tuple[np.ndarray, np.ndarray]],
         raise ValueError(f'no strides left after {warmup_strides} warm-up strides '
                          f'(have {len(strides)})')
     rmse = np.array([stride_rmse_nm(m, d) for m, d in used])
-    peak = float(max(d.max() for _, d in used))
+    peak = stats.average_stride_peak_nm([d for _, d in used])  # Table 4.5's denominator
     rmse_avg = average_stride_rmse_nm([m for m, _ in used], [d for _, d in used])
-    pct = 100.0 / peak if peak > 0 else math.nan
     return {
         'strides': len(used),
         'warmup_strides': warmup_strides,
@@ -53,8 +61,9 @@ def tracking_metrics(strides: list[tuple[np.ndarray, np.ndarray]],
         'rmse_nm_sd': float(rmse.std(ddof=1)) if rmse.size > 1 else 0.0,
         'rmse_avg_nm': float(rmse_avg),
         'peak_desired_nm': peak,
-        'rmse_pct_peak': float(rmse.mean() * pct),
-        'rmse_avg_pct_peak': float(rmse_avg * pct),
+        'peak_desired_instantaneous_nm': float(max(d.max() for _, d in used)),
+        'rmse_pct_peak': stats.pct_of_peak(rmse.mean(), peak),
+        'rmse_avg_pct_peak': stats.pct_of_peak(rmse_avg, peak),
     }
 
 

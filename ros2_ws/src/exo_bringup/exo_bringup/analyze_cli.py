@@ -1,8 +1,9 @@
 # SPDX-License-Identifier: Apache-2.0
 """``./exo analyze BAG [BAG ...] [--json]``: thesis metrics and figures from bags alone.
 
-For each bag: strides segmented at heel strike, stride-wise RMS error mean +- SD (N m and % of the
-peak desired torque), RMS error of the average stride (ch. 4.2.5), convergence over strides in
+For each bag: strides segmented at heel strike, stride-wise RMS error mean +- SD (N m and % of
+peak: Table 4.5's, over the peak of the average desired stride), RMS error of the average stride
+(ch. 4.2.5), convergence over strides in
 20-stride blocks with exponential fits (Fig. S4), the tracking figure (all strides overlaid, like
 Fig. 4.10) and the convergence figure. Given several bags (conditions), also unpaired t-tests of
 the stride-wise RMS errors between every pair (ch. 4.2.5, Tables SII-SV) and a Fig. 4.9-style bar

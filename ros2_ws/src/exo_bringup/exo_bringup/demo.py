@@ -165,7 +165,8 @@ def format_table(summary: dict[str, Any]) -> str:
                              f"({m['rmse_pct_peak']:.1f} % of peak)"),
         ('average-stride RMS error', f"{m['rmse_avg_nm']:.2f} N m "
                                      f"({m['rmse_avg_pct_peak']:.1f} % of peak)"),
-        ('peak desired torque', f"{m['peak_desired_nm']:.1f} N m"),
+        ('peak desired torque', f"{m['peak_desired_nm']:.1f} N m average stride "
+                                f"({m['peak_desired_instantaneous_nm']:.1f} N m instantaneous)"),
         ('ticks / sim time', f"{r['ticks']} / {r['sim_s']:.1f} s"),
         ('wall time', f"{r['wall_s_total']:.1f} s ({r['realtime_factor']:.2f}x real time)"),
         ('bag', summary['bag']),

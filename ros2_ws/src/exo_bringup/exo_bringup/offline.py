@@ -10,6 +10,7 @@ a lockstep graph run reproduces this loop to rounding (checked to 1e-9 in the te
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -23,6 +24,15 @@ from exo_plant_sim.core.interface import AnkleDevice
 COLUMNS = ('tick', 'time_s', 'torque_nm', 'desired_torque_nm', 'motor_velocity_command_rad_s',
            'pulley_angle_rad', 'ankle_angle_rad', 'stride_index', 'sample_index', 'stance',
            'time_since_heel_strike_s', 'true_torque_nm')
+
+
+def since_heel_strike_s(value_s: float) -> float:
+    """Time since heel strike as traces and messages carry it: NaN before the first heel strike.
+
+    The gait-phase core holds inf there (swing, infinitely long since a heel strike); a trace or a
+    bag holds NaN, which no consumer can mistake for a time (the old placeholder was 1e9).
+    """
+    return value_s if math.isfinite(value_s) else math.nan
 
 
 @dataclasses.dataclass
@@ -78,7 +88,7 @@ def run_offline(plant: AnkleDevice, profile: TorqueProfile, loop: TorqueLoop, ra
         truth = plant.truth()
         rows.append((sample.tick, sample.time_s, sample.torque_nm, sp.desired_torque_nm, command,
                      sample.pulley_angle_rad, sample.ankle_angle_rad, g.stride_index,
-                     g.sample_index, g.stance, min(g.time_since_heel_strike_s, 1e9),
+                     g.sample_index, g.stance, since_heel_strike_s(g.time_since_heel_strike_s),
                      truth.torque_nm if truth is not None else np.nan))
         if g.stride_index >= strides:
             break  # like the graph: the first sample of stride `strides` is the last one

@@ -125,6 +125,7 @@ def main(argv: list[str]) -> int:
               f"  stride RMS error  {result['rmse_nm_mean']:.2f} +- {result['rmse_nm_sd']:.2f} N m"
               f" ({result['rmse_pct_peak']:.1f} % of peak)\n"
               f"  average stride    {result['rmse_avg_nm']:.2f} N m\n"
-              f"  peak desired      {result['peak_desired_nm']:.1f} N m\n"
+              f"  peak desired      {result['peak_desired_nm']:.1f} N m (average stride; "
+              f"highest instantaneous {result['peak_desired_instantaneous_nm']:.1f} N m)\n"
               f"  speed             {result['realtime_factor']:.1f}x real time")
     return 0

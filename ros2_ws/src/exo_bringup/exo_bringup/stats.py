@@ -6,7 +6,8 @@
   "each dot denotes the RMS-E or RMS-E AVG for a 20-step period starting from the stride number
   on the x-axis; solid lines are the exponential fits").
 - :func:`ttest_unpaired`: unpaired two-sample t-test (ch. 4.2.5, alpha = 0.05; Tables SII-SV).
-- :func:`pct_of_peak`: an error as % of the peak desired torque (Table 4.5).
+- :func:`pct_of_peak`: an error as % of the peak desired torque (Table 4.5), whose denominator
+  is :func:`average_stride_peak_nm`, the peak of the average desired stride.
 - :func:`quadratic_log_fit`: second-order polynomial in ``ln(K_l / K_l,opt)`` and its minimum
   (ch. 5.3).
 - :func:`linear_fit`: ``e = a |K_t - K_des| + b``, eq. 6.35, with R^2.
@@ -28,8 +29,32 @@ from exo_low_level.core.metrics import average_stride_rmse_nm, stride_rmse_nm
 
 
 def pct_of_peak(value_nm: float, peak_nm: float) -> float:
-    """``100 value / peak`` (nan if the peak is not positive)."""
+    """``100 value / peak`` (nan if the peak is not positive).
+
+    Table 4.5's "% of peak" divides the stride RMS error by the peak of the AVERAGE desired
+    torque (:func:`average_stride_peak_nm`), not by the highest instantaneous desired torque: under
+    EMG control a single stride reaching the 60 N m cap would otherwise set the scale.
+    """
     return 100.0 * float(value_nm) / float(peak_nm) if peak_nm > 0.0 else math.nan
+
+
+def average_stride(signals: Sequence[np.ndarray]) -> np.ndarray:
+    """Mean over strides at each sample since heel strike, over the shortest stride's length.
+
+    The alignment of ch. 4.2.5 ("taking the mean across all strides at each instant in time"),
+    the same as :func:`exo_low_level.core.metrics.average_stride_rmse_nm` uses.
+    """
+    if not signals:
+        raise ValueError('need at least one stride')
+    n = min(len(s) for s in signals)
+    if n == 0:
+        raise ValueError('a stride has no samples')
+    return np.mean([np.asarray(s[:n], float) for s in signals], axis=0)
+
+
+def average_stride_peak_nm(desired: Sequence[np.ndarray]) -> float:
+    """Peak of the average desired stride: the denominator of Table 4.5's "% of peak"."""
+    return float(average_stride(desired).max())
 
 
 def r_squared(y: np.ndarray, y_fit: np.ndarray) -> float:

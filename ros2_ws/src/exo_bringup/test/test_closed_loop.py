@@ -43,7 +43,9 @@ def test_pd_tracks_torque_far_better_than_no_control() -> None:
     held = metrics(offline(seed=3, strides=8, hold_motor=True))
     assert controlled['strides'] == 8
     # the peak of eq. 4.28 sampled at 500 Hz: within tau_p/4 (pi dt / 0.15 xi)^2 = 0.016 N m
-    assert controlled['peak_desired_nm'] == pytest.approx(45.0, abs=0.02)
+    assert controlled['peak_desired_instantaneous_nm'] == pytest.approx(45.0, abs=0.02)
+    # Table 4.5's denominator, the average stride's peak, cannot exceed the instantaneous one
+    assert 40.0 < controlled['peak_desired_nm'] <= controlled['peak_desired_instantaneous_nm']
     # Two no-control baselines: the motor held at its start position (the thesis' passive
     # walking condition: ankle dorsiflexion alone stretches the spring, which already gives a
     # stance-shaped torque), and no torque at all (RMS of the desired profile).
