@@ -34,6 +34,11 @@ Real-time run options (each reported in the graph objects of the JSON):
       torque_profile and torque_loop as two nodes on one EventsExecutor in ONE process
       (component style, one process hop less on the sensor -> command path); the required
       per-process ``graph_<rate>hz`` objects are measured as before.
+    * ``--live-view``: an additional run (``graph_<rate>hz_live_view``) with the live_view node
+      serving the graph over the Foxglove WebSocket protocol and a viewer process
+      (``python -m exo_bringup.live_client``) subscribed to every channel, as a Foxglove window
+      would be; the JSON and the text report missed cycles with and without it and what the
+      viewer received (``live_view``: messages and Hz per topic).
 Child processes get SIGINT at the end and SIGKILL if they have not exited after a timeout.
 ``--recorder-soak SECONDS`` runs only the plant at ``--soak-rate-hz`` and the recorder and
 counts the sensor samples missing from the bag (message loss of the recorder).
@@ -447,7 +452,7 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
                 node_executor: str = 'default', rt_priority: int = 0, rt_scope: str = 'control',
                 ground_truth: bool = False,
                 dds_env: dict[str, str] | None = None, compose_controllers: bool = False,
-                name: str | None = None) -> dict[str, Any]:
+                name: str | None = None, live_view: bool = False) -> dict[str, Any]:
     """Real-time graph with one process per node; metrics of :func:`analyze_graph` + CPU %.
 
     Args:
@@ -459,11 +464,13 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
         ground_truth: the plant publishes /exo/ground_truth (and the recorder records it).
         dds_env: environment of every graph process and of the probe (:func:`dds_environment`).
         compose_controllers: torque_profile and torque_loop in one process on one executor.
-        name: key / directory of the run (default ``graph_<rate>hz[_composed]``).
+        name: key / directory of the run (default ``graph_<rate>hz[_composed][_live_view]``).
+        live_view: also run live_view and a viewer subscribed to all its channels.
     """
     dds_env = dict(dds_env or {})
     if name is None:
-        name = f'graph_{int(rate_hz)}hz' + ('_composed' if compose_controllers else '')
+        name = (f'graph_{int(rate_hz)}hz' + ('_composed' if compose_controllers else '')
+                + ('_live_view' if live_view else ''))
     run_dir = workdir / name
     run_dir.mkdir(parents=True, exist_ok=True)
     bag = run_dir / 'bag'
@@ -484,6 +491,18 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
     nodes = {n: [*(prefix if rt_scope == 'all' or n != 'recorder' else []),
                  *node_command(n, node_executor), '--ros-args', *a]
              for n, a in args.items()}
+    viewer_json = run_dir / 'live_viewer.json'
+    if live_view:  # live_view niced as the launch files start it; the viewer (a stand-in for
+        # the Foxglove app on the same PC) at normal priority
+        import socket
+        with socket.socket() as s:
+            s.bind(('127.0.0.1', 0))
+            port = s.getsockname()[1]
+        from exo_bringup.launch_specs import LIVE_VIEW_PREFIX  # niced, as the launch files do
+        nodes['live_view'] = [*LIVE_VIEW_PREFIX, str(script('exo_bringup', 'live_view')),
+                              '--ros-args', '-p', f'port:={port}']
+        viewer = [sys.executable, '-m', 'exo_bringup.live_client', f'ws://127.0.0.1:{port}',
+                  '--seconds', str(warmup_s + duration_s + 1.0), '--out', str(viewer_json)]
     probe_rt = rt_priority > 0 and rt_scope == 'control'
     if probe_rt:  # before the probe's DDS threads start: they inherit the policy
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
@@ -511,6 +530,8 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
             armed, text = arm_drive(probe.node, probe.executor, '/exo')
             if not armed:
                 raise RuntimeError(f'{name}: the drive refused to arm: {text}')
+            if live_view:
+                procs.start('live_viewer', viewer)
             probe.spin_for(warmup_s)
             procs.check_alive()
             pids = {n: p.pid for n, p in procs.procs.items()}
@@ -527,7 +548,10 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
             # a protective stop during the run (e.g. a starved loop) is part of the result
             states = drive_states(probe.node, probe.executor, '/exo', wait_s=0.5)
             procs.check_alive()
-            codes = procs.stop(['ankle_plant', *controllers, 'recorder'])
+            if live_view:  # the viewer ends by itself after the window and writes its counts
+                procs.procs['live_viewer'].wait(timeout=warmup_s + duration_s + 60.0)
+            codes = procs.stop(['ankle_plant', *controllers, 'recorder',
+                                *(['live_view', 'live_viewer'] if live_view else [])])
     finally:
         probe.close()
         if probe_rt:
@@ -552,6 +576,8 @@ def bench_graph(rate_hz: float, duration_s: float, domain: int, workdir: pathlib
     out['node_executor'] = node_executor
     out['rt_priority'] = rt_priority
     out['rt_scope'] = rt_scope
+    if live_view:
+        out['live_view'] = json.loads(viewer_json.read_text())
     return out
 
 
@@ -609,7 +635,7 @@ def recorder_soak(duration_s: float, rate_hz: float, domain: int, workdir: pathl
 # -- CLI -----------------------------------------------------------------------------------------
 def run(quick: bool, rates: list[float], workdir: pathlib.Path,
         duration_s: float | None = None, node_executor: str = 'default',
-        rt_priority: int = 0, compose_controllers: bool = False,
+        rt_priority: int = 0, compose_controllers: bool = False, live_view: bool = False,
         **graph_options: Any) -> dict[str, Any]:
     """All parts; graph rates measured ``duration_s`` each (default 60 s, 20 s quick).
 
@@ -635,12 +661,16 @@ def run(quick: bool, rates: list[float], workdir: pathlib.Path,
     result['platform_stalls'] = stalls
     log(f"platform: {stalls['gaps_over_2ms_per_s']:.1f} stalls > 2 ms per s, max "
         f"{stalls['max_gap_ms']:.1f} ms, {stalls['stalled_pct']:.1f} % of the time not running")
-    runs = [(rate, composed) for rate in rates
+    runs = [(rate, composed, False) for rate in rates
             for composed in ((False, True) if compose_controllers else (False,))]
-    for rate, composed in runs:
-        key = f'graph_{int(rate)}hz' + ('_composed' if composed else '')
+    if live_view:  # the same per-process graph again, watched through live_view
+        runs += [(rate, False, True) for rate in rates]
+    for rate, composed, live in runs:
+        key = (f'graph_{int(rate)}hz' + ('_composed' if composed else '')
+               + ('_live_view' if live else ''))
         g = bench_graph(rate, duration, domain, workdir, node_executor=node_executor,
-                        rt_priority=rt_priority, compose_controllers=composed, **graph_options)
+                        rt_priority=rt_priority, compose_controllers=composed,
+                        live_view=live, **graph_options)
         result[key] = g
         log(f"{key}: latency p50 {g['latency_p50_ms']:.2f} / p99 {g['latency_p99_ms']:.2f} / "
             f"max {g['latency_max_ms']:.2f} ms, missed {g['missed_cycle_pct']:.3f} %, "
@@ -662,6 +692,12 @@ def _text(result: dict[str, Any]) -> str:
             f"{g['latency_max_ms']:.2f} ms; missed cycles {g['missed_cycle_pct']:.3f} % "
             f"(lost {g['lost_command_pct']:.3f} %); jitter p99 {g['jitter_p99_ms']:.3f} ms; "
             f"cpu % {g['cpu_pct']}")
+        if 'live_view' in g:
+            base = result.get(key.removesuffix('_live_view'), {})
+            rates = {t: round(hz) for t, hz in sorted(g['live_view']['rate_hz'].items())}
+            lines.append(
+                f"  live view: missed cycles {base.get('missed_cycle_pct', float('nan')):.3f} % "
+                f"without -> {g['missed_cycle_pct']:.3f} % with; viewer received (Hz) {rates}")
     return '\n'.join(lines)
 
 
@@ -696,6 +732,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument('--publication-mode', choices=PUBLICATION_MODES, default=None,
                         help='RMW_FASTRTPS_PUBLICATION_MODE of the graph processes (default '
                              'unset)')
+    parser.add_argument('--live-view', action='store_true',
+                        help='also run each rate with live_view and a Foxglove-protocol viewer '
+                             '(graph_<rate>hz_live_view): missed cycles with and without')
     parser.add_argument('--compose-controllers', action='store_true',
                         help='also run torque_profile + torque_loop in one process '
                              '(graph_<rate>hz_composed)')
@@ -716,6 +755,7 @@ def main(argv: list[str]) -> int:
                                 ('/exo/sensors', '/exo/ground_truth')) else 1
             result = run(ns.quick, ns.rates, workdir, ns.duration, ns.node_executor,
                          ns.rt_priority, compose_controllers=ns.compose_controllers,
+                         live_view=ns.live_view,
                          rt_scope=ns.rt_scope,
                          ground_truth=ns.ground_truth,
                          dds_env=dds_environment(ns.dds_transport, ns.publication_mode))

@@ -23,7 +23,8 @@ def node_actions(configuration: str, context: Any) -> list[Any]:
     values = {a.name: LaunchConfiguration(a.name).perform(context)
               for a in launch_arguments(configuration)}
     return [Node(package=s.package, executable=s.executable, name=s.name,
-                 parameters=list(s.parameters), output='screen')
+                 parameters=list(s.parameters), output='screen',
+                 **({'prefix': ' '.join(s.prefix)} if s.prefix else {}))
             for s in node_specs(configuration, **values)]
 
 

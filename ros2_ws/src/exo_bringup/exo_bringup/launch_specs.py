@@ -20,7 +20,8 @@ knee_ankle      knee_ankle_leg, torque_profile (generator energy_shaping)       
 hip             hip_leg, torque_profile (generator admittance)                        hip
 =============  ====================================================================  =========
 
-plus ``recorder`` when ``bag`` names a folder. Each node gets, in this order: the
+plus ``recorder`` when ``bag`` names a folder and ``live_view`` (the Foxglove WebSocket server,
+bound to ``live_view_host``) with ``live_view:=true``. Each node gets, in this order: the
 configuration's parameter files (``config/*.yaml``, rcl format), a dict of the launch arguments
 that concern it (``mode: realtime``, ``rate_hz``, ``controller``, ...) and last the safety file
 (``safety_file``, default the packaged ``config/safety_<device>.yaml``), so nothing before it
@@ -55,6 +56,10 @@ _LEG_TOPICS = ('/exo/torque_setpoint', '/exo/leg/faults:exo_msgs/msg/FaultStatus
                '/exo/high_level/faults', '/exo/drive/state:exo_msgs/msg/DriveState')
 
 
+#: what the live view runs under: every node of the loop has precedence over it
+LIVE_VIEW_PREFIX = ('nice', '-n', '10')
+
+
 @dataclasses.dataclass(frozen=True)
 class LaunchArgument:
     """A ``DeclareLaunchArgument``: name, default (a string, as launch holds it), description."""
@@ -69,13 +74,15 @@ class NodeSpec:
     """One launch_ros ``Node(package, executable, name, parameters=[...])``.
 
     ``parameters`` entries are parameter file paths or dicts of (dotted) names to values,
-    applied in order (a later entry wins).
+    applied in order (a later entry wins). ``prefix`` goes before the executable (launch_ros
+    ``prefix=``), e.g. ``nice -n 10`` for a node off the control path.
     """
 
     package: str
     executable: str
     name: str
     parameters: tuple[str | dict[str, Any], ...]
+    prefix: tuple[str, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,6 +141,9 @@ _ARGUMENTS: dict[str, tuple[str, str]] = {
     'interface': ('socketcan', 'python-can interface of the CAN bus'),
     'channel': ('can0', 'python-can channel of the CAN bus'),
     'simulate': ('false', 'true: simulated CANopen slaves on a virtual bus (tests, no hardware)'),
+    'live_view': ('false', 'true: also start live_view (Foxglove WebSocket server, port 8765)'),
+    'live_view_host': ('127.0.0.1', 'address live_view binds to (0.0.0.0: the lab network)'),
+    'live_view_port': ('8765', 'WebSocket port of live_view'),
 }
 
 
@@ -152,7 +162,8 @@ def default_safety_file(device: str) -> str:
 def launch_arguments(configuration: str) -> list[LaunchArgument]:
     """The ``DeclareLaunchArgument``s of a configuration's launch file."""
     conf = _configuration(configuration)
-    names = ('bag', 'rate', 'safety_file', *conf.arguments)
+    names = ('bag', 'rate', 'safety_file', *conf.arguments, 'live_view', 'live_view_host',
+             'live_view_port')
     return [LaunchArgument(name, *_ARGUMENTS[name]) for name in names]
 
 
@@ -170,6 +181,12 @@ def _rate_hz(text: str) -> float:
     if not (math.isfinite(rate) and 10.0 <= rate <= 2000.0):
         raise ValueError(f'rate must be within 10..2000 Hz, got {text!r}')
     return rate
+
+
+def _port(text: str) -> int:
+    if not (text.isdigit() and 0 <= int(text) <= 65535):
+        raise ValueError(f'live_view_port must be a port number 0..65535, got {text!r}')
+    return int(text)
 
 
 def _flag(name: str, text: str) -> bool:
@@ -225,6 +242,12 @@ def node_specs(configuration: str, **arguments: str) -> list[NodeSpec]:
         if conf.topics:
             recorder['topics'] = list(conf.topics)
         specs.append(NodeSpec('exo_bringup', 'recorder', 'recorder', (recorder,)))
+    if _flag('live_view', args['live_view']):  # arm / reset stay off: only the e-stop
+        # niced: the viewer takes what the control path leaves of the CPU
+        specs.append(NodeSpec('exo_bringup', 'live_view', 'live_view',
+                              ({'host': args['live_view_host'],
+                                'port': _port(args['live_view_port'])},),
+                              prefix=LIVE_VIEW_PREFIX))
     return specs
 
 

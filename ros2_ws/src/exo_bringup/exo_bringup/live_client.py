@@ -154,3 +154,64 @@ class LiveClient:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def watch(url: str, seconds: float, connect_timeout_s: float = 60.0) -> dict[str, Any]:
+    """Join ``url`` as a viewer, subscribe every channel (also ones advertised later) for
+    ``seconds`` and return the messages and rate received per topic."""
+    end = time.monotonic() + connect_timeout_s
+    while True:
+        try:
+            client = LiveClient(url)
+            break
+        except OSError:
+            if time.monotonic() > end:
+                raise
+            time.sleep(0.2)
+    subscribed: set[str] = set()
+    with client:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < seconds:
+            with client._lock:
+                new = sorted(set(client.channels) - subscribed)
+            if new:
+                client.subscribe(new)
+                subscribed.update(new)
+            time.sleep(0.2)
+        span = time.monotonic() - t0
+        with client._lock:
+            counts = dict(client.counts)
+    return {'url': url, 'seconds': span, 'channels': sorted(subscribed), 'messages': counts,
+            'rate_hz': {t: n / span for t, n in counts.items()}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m exo_bringup.live_client ws://HOST:PORT --seconds S [--out FILE]``."""
+    import argparse
+    import signal
+    import sys
+
+    parser = argparse.ArgumentParser(prog='live_client', description=watch.__doc__)
+    parser.add_argument('url')
+    parser.add_argument('--seconds', type=float, default=10.0)
+    parser.add_argument('--out', default=None, help='write the JSON result here (else stdout)')
+    ns = parser.parse_args(argv)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        result = watch(ns.url, ns.seconds)
+    except KeyboardInterrupt:
+        return 130
+    except OSError as exc:
+        print(f'live_client: cannot join {ns.url}: {exc}', file=sys.stderr)
+        return 1
+    text = json.dumps(result)
+    if ns.out:
+        with open(ns.out, 'w', encoding='utf-8') as fh:
+            fh.write(text + '\n')
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

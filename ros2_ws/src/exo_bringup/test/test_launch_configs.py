@@ -75,6 +75,13 @@ def test_every_configuration_has_a_launch_file_and_a_case() -> None:
     assert shipped == set(CONFIGURATIONS) == set(CASES)
 
 
+def _free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
 def _write_dict(tmp_path: pathlib.Path, spec: NodeSpec, params: dict[str, Any]) -> pathlib.Path:
     path = tmp_path / f'launch_params_{spec.name}_{len(list(tmp_path.iterdir()))}.yaml'
     path.write_text(yaml.safe_dump(dict_parameter_file(params)), encoding='utf-8')
@@ -83,7 +90,8 @@ def _write_dict(tmp_path: pathlib.Path, spec: NodeSpec, params: dict[str, Any]) 
 
 def _command(spec: NodeSpec, tmp_path: pathlib.Path) -> list[str]:
     exe = INSTALL / spec.package / 'lib' / spec.package / spec.executable
-    return [str(exe), *ros_arguments(spec, lambda s, p: _write_dict(tmp_path, s, p))]
+    return [*spec.prefix, str(exe),
+            *ros_arguments(spec, lambda s, p: _write_dict(tmp_path, s, p))]
 
 
 def _message_class(topic: str) -> type:
@@ -117,6 +125,8 @@ def test_configuration_launches_and_closes_the_loop(configuration, rclpy_context
     bag = tmp_path / 'bag'
     if configuration == 'ankle_sim':
         args = {**args, 'bag': str(bag)}  # one configuration also runs the recorder
+    if configuration == 'arm':
+        args = {**args, 'live_view': 'true', 'live_view_port': str(_free_port())}  # live view
     specs = node_specs(configuration, **args)
     hilo = configuration.startswith('hilo')
     observer = make_node(Node, f'launch_observer_{configuration}')
@@ -185,6 +195,9 @@ def test_node_specs_follow_the_launch_arguments(tmp_path) -> None:
     assert drive.parameters[-1].endswith('config/safety_ankle.yaml')
     assert [s.name for s in node_specs('arm', bag='b')] == ['arm_plant', 'arm_controller',
                                                              'recorder']
+    live = node_specs('hip', live_view='true', live_view_host='0.0.0.0')[-1]
+    assert (live.executable, live.parameters) == ('live_view', ({'host': '0.0.0.0',
+                                                                  'port': 8765},))
     argv = ros_arguments(specs['torque_loop'], lambda s, p: tmp_path / 'dict.yaml')
     assert argv == ['--ros-args', '-r', '__node:=torque_loop', '--params-file', loop[0],
                     '--params-file', str(tmp_path / 'dict.yaml'), '--params-file', loop[-1]]
@@ -243,9 +256,10 @@ def test_launch_file_wraps_the_node_specs(configuration, monkeypatch) -> None:
     assert declared == [(a.name, a.default) for a in launch_arguments(configuration)]
     opaque = description.args[0][-1]
     context = {name: default for name, default in declared}
-    context['bag'] = 'bags/x'
+    context.update(bag='bags/x', live_view='true')
     nodes = opaque.kwargs['function'](context)
     expected = node_specs(configuration, **context)
     assert [(n.kwargs['package'], n.kwargs['executable'], n.kwargs['name'],
-             n.kwargs['parameters']) for n in nodes] == [
-        (s.package, s.executable, s.name, list(s.parameters)) for s in expected]
+             n.kwargs['parameters'], n.kwargs.get('prefix')) for n in nodes] == [
+        (s.package, s.executable, s.name, list(s.parameters),
+         ' '.join(s.prefix) if s.prefix else None) for s in expected]

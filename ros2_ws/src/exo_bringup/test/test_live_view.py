@@ -149,15 +149,15 @@ def test_live_view_streams_decodes_and_stops_the_drive(live_graph) -> None:
         assert viewer.wait_for(lambda c: any(s.state == STATE_ARMED
                                              for s in _decoded(c, STATE)), 10.0)
         moving = viewer.counts['/exo/sensors']
-        assert viewer.wait_for(lambda c: c.counts['/exo/sensors'] > moving + 500, 30.0)
+        assert viewer.wait_for(lambda c: c.counts['/exo/sensors'] > moving + 200, 30.0)
         assert max(abs(m.motor_velocity_rad_s) for m in _decoded(viewer, '/exo/sensors')) > 1.0
 
         success, message = _trigger(viewer, '/exo/drive/estop')  # always allowed
         assert success, message
         assert viewer.wait_for(lambda c: _decoded(c, STATE)[-1].state == STATE_STOPPED, 10.0)
         stopped = viewer.counts['/exo/sensors']
-        assert viewer.wait_for(lambda c: c.counts['/exo/sensors'] > stopped + 300, 30.0)
-        tail = _decoded(viewer, '/exo/sensors')[-100:]
+        assert viewer.wait_for(lambda c: c.counts['/exo/sensors'] > stopped + 150, 30.0)
+        tail = _decoded(viewer, '/exo/sensors')[-50:]
         assert max(abs(m.motor_velocity_rad_s) for m in tail) < 1e-3
         assert all(p.poll() is None for p in procs.values())
     lan = _lan_address()
@@ -220,3 +220,17 @@ def test_layout_panels_plot_fields_that_exist() -> None:
         return [node] if isinstance(node, str) else leaves(node['first']) + leaves(
             node['second'])
     assert sorted(leaves(layout['layout'])) == sorted(config)
+
+
+@pytest.mark.parametrize('period_s,interval_s,expected_hz', [
+    (0.002, 0.01, 100.0), (0.001, 0.01, 100.0), (0.002, 0.003, 1 / 0.003), (0.02, 0.01, 50.0),
+    (0.002, 0.0, 500.0)])
+def test_rate_limiter_keeps_the_mean_rate_on_the_loop_grid(period_s, interval_s,
+                                                          expected_hz) -> None:
+    from exo_bringup.nodes.live_view import RateLimiter
+    limiter = RateLimiter(interval_s)
+    n = 5000
+    taken = sum(limiter.take(k * period_s) for k in range(n))
+    assert taken / (n * period_s) == pytest.approx(expected_hz, rel=0.01)
+    assert limiter.take(n * period_s + 10.0)  # after a pause: at once, then one interval on
+    assert not limiter.take(n * period_s + 10.0 + interval_s / 2) or interval_s == 0.0

@@ -9,7 +9,10 @@ A `foxglove-sdk <https://pypi.org/project/foxglove-sdk/>`_ WebSocket server
   (:func:`exo_bringup.bagio.typestore`, ``generate_msgdef``), so a panel decodes live data exactly
   as it decodes a recorded bag. The node subscribes raw (no deserialization) and forwards the
   CDR bytes; a topic is subscribed only while a client subscribes its channel, so an unwatched
-  live view costs the loop nothing. Topics are discovered every ``discovery_period_s``;
+  live view costs the loop nothing. A topic is forwarded at most ``max_rate_hz`` times per
+  second (100: a plot of a 1.1 s stride loses nothing; 0 forwards every message), which keeps the
+  viewer's share of the CPU small at 500 Hz-1 kHz. Topics are discovered every
+  ``discovery_period_s``;
 * the drive services of every prefix in ``drive_prefixes`` as Foxglove services
   (std_srvs/Trigger, request and response CDR): ``<prefix>/drive/estop`` always (it also
   publishes the stop request on ``<prefix>/estop``, so it stops the drive even if the service is
@@ -24,7 +27,9 @@ read-only. Open it in Foxglove with "Open connection" -> Foxglove WebSocket ->
 
 from __future__ import annotations
 
+import math
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -76,6 +81,26 @@ def trigger_schema() -> ServiceSchema:
                          response=part('std_srvs/srv/Trigger_Response', TRIGGER_RESPONSE_MSG))
 
 
+class RateLimiter:
+    """At most one message per ``interval_s`` (0: every one), at that mean rate.
+
+    On schedule the next slot is one interval after the last one, so messages arriving on the
+    loop's grid (2 ms at 500 Hz) still average exactly ``1 / interval_s``; after a pause the next
+    slot is one interval from now (no burst).
+    """
+
+    def __init__(self, interval_s: float) -> None:
+        self.interval_s = interval_s
+        self.due_s = -math.inf
+
+    def take(self, now_s: float) -> bool:
+        if now_s < self.due_s:
+            return False
+        on_schedule = now_s - self.due_s < self.interval_s
+        self.due_s = (self.due_s if on_schedule else now_s) + self.interval_s
+        return True
+
+
 class _Listener:
     """foxglove ServerListener: which channels some client subscribes (called on its thread)."""
 
@@ -121,9 +146,15 @@ class LiveViewNode(Node):
         self.declare_parameter('drive_prefixes', ['/exo', '/arm'], ro(
             'drive interfaces whose estop / arm / reset services are offered'))
         self.declare_parameter('discovery_period_s', 1.0, ro('topic discovery period, s'))
+        self.declare_parameter('max_rate_hz', 100.0, ro(
+            'messages forwarded per topic and second at most (0: every message)'))
         gp = self.get_parameter
         self.prefixes = tuple(p.rstrip('/') + '/' for p in gp('topic_prefixes').value)
         self.allow_motion = bool(gp('allow_motion_services').value)
+        rate = float(gp('max_rate_hz').value)
+        if not (math.isfinite(rate) and rate >= 0.0):
+            raise ValueError(f'max_rate_hz must be >= 0, got {rate!r}')
+        self.min_interval_s = 1.0 / rate if rate > 0.0 else 0.0
         self.channels: dict[str, Channel] = {}          # topic -> channel
         self._types: dict[str, str] = {}                # topic -> message type
         self._by_id: dict[int, str] = {}                # channel id -> topic
@@ -193,10 +224,13 @@ class LiveViewNode(Node):
     def _forwarder(self, topic: str) -> Callable[[bytes], None]:
         log = self.channels[topic].log
         counts = self.forwarded
+        take = RateLimiter(self.min_interval_s).take
+        clock = time.monotonic
 
         def forward(data: bytes) -> None:
-            log(data)
-            counts[topic] += 1
+            if take(clock()):
+                log(data)
+                counts[topic] += 1
         return forward
 
     # -- services ----------------------------------------------------------------------------
