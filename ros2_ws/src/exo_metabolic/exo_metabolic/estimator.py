@@ -35,7 +35,9 @@ BROCKWAY_CO2_J_PER_ML = 4.484
 
 DISCRETIZATIONS = ('euler', 'exact')
 FIRST_ROWS = ('printed', 'identity')
-REJECT_REASONS = ('nan', 'nonpositive', 'absurd', 'backwards', 'duplicate')
+REJECT_REASONS = ('nan', 'nonpositive', 'absurd', 'backwards', 'duplicate', 'far_future')
+#: discontinuities of the respirometer clock; each starts (or, far_future, ends) a segment
+DISCONTINUITIES = ('gap', 'clock_restart', 'far_future')
 
 
 def brockway_w(vo2_ml_min: float | np.ndarray,
@@ -112,6 +114,10 @@ class EstimatorParams:
             beyond elite VO2max).
         min_rer, max_rer: plausibility of the respiratory exchange ratio VCO2/VO2 of one breath
             (assumption: 0.5-2.0; steady values are 0.7-1.1, single breaths scatter more).
+        restart_breaths: this many consecutive breaths before the last accepted one, in order
+            among themselves, mean the respirometer clock restarted (a new segment begins at the
+            first of them); fewer are stray old breaths and are rejected ('backwards'). 3 is an
+            assumption.
     """
 
     tau_s: float = 42.0
@@ -126,6 +132,7 @@ class EstimatorParams:
     max_vco2_ml_min: float = 7000.0
     min_rer: float = 0.5
     max_rer: float = 2.0
+    restart_breaths: int = 3
 
     def __post_init__(self) -> None:
         for name in ('tau_s', 'window_s', 'max_gap_s', 'min_vo2_ml_min', 'max_vo2_ml_min',
@@ -140,6 +147,9 @@ class EstimatorParams:
             raise ValueError(f'first_row must be one of {FIRST_ROWS}, got {self.first_row!r}')
         if not (isinstance(self.min_breaths, int) and self.min_breaths >= 3):
             raise ValueError(f'min_breaths must be an int >= 3, got {self.min_breaths!r}')
+        if not (isinstance(self.restart_breaths, int) and 1 <= self.restart_breaths <= 100):
+            raise ValueError(f'restart_breaths must be an int in [1, 100], got '
+                             f'{self.restart_breaths!r}')
         if self.min_vo2_ml_min >= self.max_vo2_ml_min:
             raise ValueError(f'need min_vo2_ml_min < max_vo2_ml_min, got '
                              f'{self.min_vo2_ml_min!r}, {self.max_vo2_ml_min!r}')
@@ -173,6 +183,7 @@ class WindowEstimate:
     discretization: str
     n_rejected: int = 0
     condition_id: str = ''
+    segment: int = 0
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -245,6 +256,29 @@ class BreathValidator:
 
     def check(self, time_s: float, vo2_ml_min: float, vco2_ml_min: float) -> str:
         """Reason the breath would be rejected, '' when acceptable. Does not change state."""
+        reason = self.check_values(time_s, vo2_ml_min, vco2_ml_min)
+        if reason:
+            return reason
+        time_s = float(time_s)
+        if time_s < self.last_time_s:
+            return 'backwards'
+        if time_s == self.last_time_s:  # exact repeat of a timestamp (a resent breath)
+            return 'duplicate'
+        return ''
+
+    def time_status(self, time_s: float) -> str:
+        """How a breath time continues the stream: '' (in order), 'duplicate', 'backwards', or
+        'gap' (more than ``max_gap_s`` after the last accepted breath)."""
+        if time_s == self.last_time_s:
+            return 'duplicate'
+        if time_s < self.last_time_s:
+            return 'backwards'
+        if math.isfinite(self.last_time_s) and time_s - self.last_time_s > self.params.max_gap_s:
+            return 'gap'
+        return ''
+
+    def check_values(self, time_s: float, vo2_ml_min: float, vco2_ml_min: float) -> str:
+        """Reason the breath's values are implausible ('nan', 'nonpositive', 'absurd'), else ''."""
         p = self.params
         try:
             time_s, vo2_ml_min, vco2_ml_min = float(time_s), float(vo2_ml_min), float(vco2_ml_min)
@@ -258,10 +292,6 @@ class BreathValidator:
                 and p.min_vco2_ml_min <= vco2_ml_min <= p.max_vco2_ml_min
                 and p.min_rer <= vco2_ml_min / vo2_ml_min <= p.max_rer):
             return 'absurd'
-        if time_s < self.last_time_s:
-            return 'backwards'
-        if time_s == self.last_time_s:  # exact repeat of a timestamp (a resent breath)
-            return 'duplicate'
         return ''
 
     def accept(self, time_s: float, vo2_ml_min: float, vco2_ml_min: float) -> bool:
@@ -275,12 +305,36 @@ class BreathValidator:
         return True
 
 
+@dataclasses.dataclass(frozen=True)
+class Discontinuity:
+    """A break in the respirometer's time stream.
+
+    Attributes:
+        kind: 'gap' (no breath for longer than ``max_gap_s``), 'clock_restart' (the clock went
+            back: ``restart_breaths`` breaths in order before the last one) or 'far_future' (a
+            lone breath far ahead of the stream, dropped; the segment before it continues).
+        time_s: breath time (respirometer clock) where the new segment starts.
+        reason: human-readable, with the times involved.
+    """
+
+    kind: str
+    time_s: float
+    reason: str
+
+
 class MetabolicEstimator:
     """Running estimator for one assistance condition at a time (used by the estimator node).
 
     Call :meth:`start_condition` when a new condition is applied, :meth:`add_breath` for every
     breath, and :meth:`estimate` at any time (``final`` once the window is complete). Breaths
     before the condition start or after its window are ignored (not counted as rejected).
+
+    Discontinuities of the respirometer clock (:class:`Discontinuity`: a gap, a clock restart,
+    a lone far-future breath) never make later breaths unusable: a gap or a restart starts a new
+    segment, and a window in progress starts again at that breath (the breaths before it are on
+    another time base or too far away to fit one first-order response); a far-future breath
+    that the stream then contradicts is dropped and the segment before it continues. Each one is
+    appended to :attr:`discontinuities` (the node raises FAULT_DISCONTINUITY with its reason).
     """
 
     def __init__(self, params: EstimatorParams = EstimatorParams()) -> None:
@@ -296,6 +350,12 @@ class MetabolicEstimator:
         self._t: list[float] = []
         self._y: list[float] = []
         self._rejected_at_start = 0
+        self.segment = 0
+        self.discontinuities: list[Discontinuity] = []
+        self._segment_len = 0
+        self._back_run: list[tuple[float, float, float]] = []
+        self._before_gap: tuple | None = None  # what a far-future breath interrupted
+        self._last: tuple[float, float] | None = None  # last accepted (time, rate)
 
     def start_condition(self, condition_id: str, t_start_s: float,
                         window_s: float | None = None) -> None:
@@ -318,15 +378,94 @@ class MetabolicEstimator:
         self._t.clear()
         self._y.clear()
         self._rejected_at_start = self.validator.n_rejected
+        last = self._last
+        if last is not None and self.t_start_s <= last[0] <= self.t_start_s + self.window_s:
+            self._t.append(last[0])  # the breath that started the window (node) belongs to it
+            self._y.append(last[1])
 
     def add_breath(self, time_s: float, vo2_ml_min: float, vco2_ml_min: float) -> bool:
-        """Validate one breath and keep it if inside the current window. True when accepted."""
-        if not self.validator.accept(time_s, vo2_ml_min, vco2_ml_min):
+        """Validate one breath and keep it if inside the current window. True when accepted
+        (also when it starts a new segment: see :attr:`discontinuities`)."""
+        v = self.validator
+        reason = v.check_values(time_s, vo2_ml_min, vco2_ml_min)
+        if reason:
+            v.rejected[reason] += 1
             return False
-        if self.t_start_s <= time_s <= self.t_start_s + self.window_s:
-            self._t.append(float(time_s))
-            self._y.append(float(brockway_w(vo2_ml_min, vco2_ml_min)))
+        t, vo2, vco2 = float(time_s), float(vo2_ml_min), float(vco2_ml_min)
+        status = v.time_status(t)
+        if status == 'duplicate':
+            v.rejected['duplicate'] += 1
+            return False
+        if status == 'backwards':
+            return self._backwards(t, vo2, vco2)
+        self._back_run.clear()
+        if status == 'gap':
+            self._before_gap = (v.last_time_s, self.t_start_s, list(self._t), list(self._y),
+                                self._segment_len)
+            self._new_segment('gap', t, f'{t - v.last_time_s:.1f} s without a breath after '
+                                        f'{v.last_time_s:.1f} s (max_gap_s '
+                                        f'{self.params.max_gap_s:g})')
+        elif self._segment_len >= 2:
+            self._before_gap = None  # the segment is established: no outlier to undo
+        self._keep(t, vo2, vco2)
         return True
+
+    def _backwards(self, t: float, vo2: float, vco2: float) -> bool:
+        v, p = self.validator, self.params
+        prev = self._before_gap
+        if prev is not None and self._segment_len == 1 and prev[0] < t <= prev[0] + p.max_gap_s:
+            # the lone breath after the gap lay in the future: drop it, continue the segment
+            outlier = v.last_time_s
+            last, self.t_start_s, self._t, self._y, self._segment_len = prev
+            self._last = None
+            self._before_gap = None
+            v.last_time_s = last
+            v.accepted -= 1
+            v.rejected['far_future'] += 1
+            self.segment -= 1
+            self.discontinuities.append(Discontinuity(
+                'far_future', t, f'breath at {outlier:.1f} s lay {outlier - last:.1f} s after '
+                                 f'the one before and after the next ({t:.1f} s): dropped'))
+            self._keep(t, vo2, vco2)
+            return True
+        run = self._back_run
+        if run and t <= run[-1][0]:
+            run.clear()  # not in order among themselves: stray breaths, not a restart
+        run.append((t, vo2, vco2))
+        if len(run) < p.restart_breaths:
+            v.rejected['backwards'] += 1
+            return False
+        v.rejected['backwards'] -= len(run) - 1  # the run is accepted after all
+        first = run[0][0]
+        self._before_gap = None
+        self._new_segment('clock_restart', first, f'respirometer clock went back from '
+                                                  f'{v.last_time_s:.1f} s to {first:.1f} s')
+        for item in list(run):
+            self._keep(*item)
+        run.clear()
+        return True
+
+    def _new_segment(self, kind: str, t: float, reason: str) -> None:
+        self.segment += 1
+        self._segment_len = 0
+        self.validator.last_time_s = -math.inf
+        # a window in progress starts again here; after a clock restart also a window that
+        # holds nothing yet (its start is on the old time base)
+        if math.isfinite(self.t_start_s) and (self._t or kind == 'clock_restart'):
+            self.t_start_s = t
+            self._t.clear()
+            self._y.clear()
+        self.discontinuities.append(Discontinuity(kind, t, reason))
+
+    def _keep(self, t: float, vo2: float, vco2: float) -> None:
+        self.validator.last_time_s = t
+        self.validator.accepted += 1
+        self._segment_len += 1
+        y = float(brockway_w(vo2, vco2))
+        self._last = (t, y)
+        if self.t_start_s <= t <= self.t_start_s + self.window_s:
+            self._t.append(t)
+            self._y.append(y)
 
     def window_complete(self, now_s: float) -> bool:
         """True once ``now_s`` has passed the end of the window."""
@@ -338,18 +477,50 @@ class MetabolicEstimator:
 
     def estimate(self) -> WindowEstimate:
         """Fit the breaths of the current window (eq. 7.8)."""
-        return fit_window(self._t, self._y, self.params,
-                          self.validator.n_rejected - self._rejected_at_start, self.condition_id)
+        est = fit_window(self._t, self._y, self.params,
+                         self.validator.n_rejected - self._rejected_at_start, self.condition_id)
+        return dataclasses.replace(est, segment=self.segment)
+
+
+@dataclasses.dataclass(frozen=True)
+class SeriesEstimate:
+    """A whole breath file fitted as one window: the last segment after any discontinuity.
+
+    Attributes:
+        estimate: the fit of the last segment's breaths.
+        t_s, y_w: those breaths (times and Brockway rates).
+        rejected: breaths rejected per reason.
+        discontinuities: every clock discontinuity met, in order.
+        n_samples: breath samples seen.
+    """
+
+    estimate: WindowEstimate
+    t_s: tuple[float, ...]
+    y_w: tuple[float, ...]
+    rejected: dict
+    discontinuities: tuple[Discontinuity, ...]
+    n_samples: int
+
+
+def estimate_series(breaths: Iterable, params: EstimatorParams = EstimatorParams()
+                    ) -> SeriesEstimate:
+    """Validate a sequence of breath samples (objects with ``time_s``, ``vo2_ml_min``,
+    ``vco2_ml_min``) and fit the accepted ones as one window (the ``metabolic estimate`` CLI).
+    A discontinuity starts a new segment; the last segment is fitted."""
+    est = MetabolicEstimator(params)
+    n = 0
+    started = False
+    for b in breaths:
+        n += 1
+        if not started and not est.validator.check(b.time_s, b.vo2_ml_min, b.vco2_ml_min):
+            est.start_condition('', float(b.time_s), window_s=1e15)
+            started = True
+        est.add_breath(b.time_s, b.vo2_ml_min, b.vco2_ml_min)
+    return SeriesEstimate(est.estimate(), tuple(est._t), tuple(est._y),
+                          dict(est.validator.rejected), tuple(est.discontinuities), n)
 
 
 def estimate_breaths(breaths: Iterable, params: EstimatorParams = EstimatorParams()
                      ) -> WindowEstimate:
-    """Validate a sequence of breath samples (objects with ``time_s``, ``vo2_ml_min``,
-    ``vco2_ml_min``) and fit all accepted ones as one window (the ``metabolic estimate`` CLI)."""
-    val = BreathValidator(params)
-    t, y = [], []
-    for b in breaths:
-        if val.accept(b.time_s, b.vo2_ml_min, b.vco2_ml_min):
-            t.append(b.time_s)
-            y.append(float(brockway_w(b.vo2_ml_min, b.vco2_ml_min)))
-    return fit_window(t, y, params, val.n_rejected)
+    """:func:`estimate_series`' window estimate."""
+    return estimate_series(breaths, params).estimate

@@ -193,7 +193,7 @@ def test_validator_counts_each_reason():
     assert not v.accept(10.0, 1000.0, 850.0)  # duplicate
     assert v.accept(16.0, 1000.0, 850.0)
     assert v.rejected == {'nan': 1, 'nonpositive': 2, 'absurd': 2, 'backwards': 1,
-                          'duplicate': 1}
+                          'duplicate': 1, 'far_future': 0}
     assert v.n_rejected == 7 and v.accepted == 2
     v.reset()
     assert v.n_rejected == 0 and v.accept(1.0, 1000.0, 850.0)

@@ -4,7 +4,8 @@
 Topics:
     subscribes ``/metabolic/breath`` (exo_msgs/BreathSample) and ``/metabolic/condition``
     (std_msgs/String: the id of the condition just applied);
-    publishes ``/metabolic/estimate`` (exo_msgs/MetabolicEstimate).
+    publishes ``/metabolic/estimate`` (exo_msgs/MetabolicEstimate) and ``/metabolic/faults``
+    (exo_msgs/FaultStatus: FAULT_DISCONTINUITY with the reason, latched until reset).
 Services:
     ``/metabolic/reset`` (std_srvs/Trigger): forget the window, the breath history and counters.
 
@@ -16,8 +17,11 @@ publishes the final one (``final = true``) once. A window without an estimate (t
 a gap) is published final with ``rate_w = 0``, ``y0_w = 0`` and ``n_breaths`` below
 ``min_breaths``: the optimizer repeats the evaluation (NaN is never published). Breaths with NaN,
 non-positive or absurd flows or times going backwards are rejected and counted (core
-:class:`~exo_metabolic.estimator.BreathValidator`). Parameter changes are validated and apply
-from the next condition.
+:class:`~exo_metabolic.estimator.BreathValidator`). A discontinuity of the respirometer clock (a
+gap longer than ``max_gap_s``, a clock that restarts, one far-future breath) starts a new segment
+of the estimate (a window in progress starts again at that breath; a far-future breath is
+dropped) and raises FAULT_DISCONTINUITY with its reason: later breaths are never all rejected.
+Parameter changes are validated and apply from the next condition.
 """
 
 from __future__ import annotations
@@ -39,12 +43,13 @@ from std_srvs.srv import Trigger
 from exo_metabolic.estimator import (
     DISCRETIZATIONS,
     FIRST_ROWS,
+    Discontinuity,
     EstimatorParams,
     MetabolicEstimator,
     WindowEstimate,
 )
-from exo_msgs.msg import BreathSample, MetabolicEstimate
-from exo_safety.runtime import run_node
+from exo_msgs.msg import BreathSample, FaultStatus, MetabolicEstimate
+from exo_safety.runtime import EVENT_QOS, run_node
 
 BREATH_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -97,6 +102,9 @@ class MetabolicEstimatorNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._pub = self.create_publisher(MetabolicEstimate, '/metabolic/estimate', 10)
+        self._fault_pub = self.create_publisher(FaultStatus, '/metabolic/faults', EVENT_QOS)
+        self.latched_flags = 0
+        self.discontinuity_count = 0
         self.create_subscription(BreathSample, '/metabolic/breath', self._on_breath, BREATH_QOS)
         self.create_subscription(String, '/metabolic/condition', self._on_condition, 10)
         self.create_service(Trigger, '/metabolic/reset', self._on_reset)
@@ -146,6 +154,7 @@ class MetabolicEstimatorNode(Node):
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         self.core.reset()
+        self.latched_flags = 0
         self._next_condition = 'default'
         self._final_sent = True
         response.success = True
@@ -165,12 +174,15 @@ class MetabolicEstimatorNode(Node):
         self._last_breath_ns = self.get_clock().now().nanoseconds
         self._stall_warned = False
         t, vo2, vco2 = msg.time_s, msg.vo2_ml_min, msg.vco2_ml_min
-        if self._next_condition is not None:
-            reason = self.core.validator.check(t, vo2, vco2)
-            if reason:
-                self.core.validator.accept(t, vo2, vco2)  # count it
-                self._warn_rejected()
-                return
+        n_events = len(self.core.discontinuities)
+        accepted = self.core.add_breath(t, vo2, vco2)  # validates, keeps it if in the window
+        events = self.core.discontinuities[n_events:]
+        for event in events:
+            self._raise_discontinuity(event)
+        if not accepted:
+            self._warn_rejected()
+            return
+        if self._next_condition is not None:  # the first accepted breath starts the window
             if self._pending_params is not None:
                 self.core.params = self._pending_params
                 self.core.validator.params = self._pending_params
@@ -178,23 +190,34 @@ class MetabolicEstimatorNode(Node):
             self.core.start_condition(self._next_condition, t)
             self._next_condition = None
             self._final_sent = False
-        if self._final_sent:
-            if not self.core.validator.accept(t, vo2, vco2):
-                self._warn_rejected()
             return
-        if t > self.core.t_start_s + self.core.window_s:
+        if self._final_sent:
+            return
+        # a discontinuity restarted (or restored) the segment: it never closes the window
+        if not events and t > self.core.t_start_s + self.core.window_s:
             # the first breath past the window closes it (and is not part of it)
             self._publish(self.core.estimate(), final=True)
             self._final_sent = True
-            self.core.add_breath(t, vo2, vco2)
-            return
-        if not self.core.add_breath(t, vo2, vco2):
-            self._warn_rejected()
             return
         if self.get_parameter('publish_partial').value:
             est = self.core.estimate()
             if est.ok:
                 self._publish(est, final=False)
+
+    def _raise_discontinuity(self, event: Discontinuity) -> None:
+        """FAULT_DISCONTINUITY on ``/metabolic/faults`` (latched until ``/metabolic/reset``)."""
+        self.latched_flags |= FaultStatus.FAULT_DISCONTINUITY
+        self.discontinuity_count += 1
+        text = (f'discontinuity {event.kind}: {event.reason}; the estimate continues in segment '
+                f'{self.core.segment} from {event.time_s:.1f} s')
+        self.get_logger().error(text)
+        msg = FaultStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.node_name = self.get_fully_qualified_name()
+        msg.fault_flags = FaultStatus.FAULT_DISCONTINUITY
+        msg.latched_flags = self.latched_flags
+        msg.message = text
+        self._fault_pub.publish(msg)
 
     def _warn_rejected(self) -> None:
         counts = ', '.join(f'{k} {v}' for k, v in self.core.validator.rejected.items() if v)
