@@ -144,6 +144,17 @@ class SourceStats:
     headers: int = 0
     overflow: int = 0
     last_breath_now_s: float = math.nan
+    #: lines before the header (an export's preamble): not data rows
+    preamble: int = 0
+    #: data rows dropped per column whose field was missing or not a number
+    bad_columns: dict = dataclasses.field(default_factory=dict)
+    #: fields of the first non-blank line (names the columns a missing header should have had)
+    first_fields: list = dataclasses.field(default_factory=list)
+
+    @property
+    def dropped_rows(self) -> int:
+        """Data rows (after the header) that gave no breath."""
+        return self.garbage - self.preamble
 
 
 class BreathLineParser:
@@ -191,6 +202,8 @@ class BreathLineParser:
         if not line:
             return None
         fields = self._split(line)
+        if not self.stats.first_fields:
+            self.stats.first_fields = fields[:50]
         c = self.config
         if c.needs_header:
             names = {k: v for k, v in self._fields_index().items()}
@@ -201,21 +214,38 @@ class BreathLineParser:
                 return None
         if self._index is None:
             self.stats.garbage += 1
+            self.stats.preamble += 1
             return None
-        try:
-            idx = self._index
-            t_text = fields[idx['t']]
-            if c.decimal_comma and '%' not in c.time_format:
-                t_text = t_text.replace(',', '.')
-            t = parse_time_s(t_text, c.time_format)
-            vo2 = self._number(fields[idx['vo2']]) * c.vo2_scale
-            vco2 = self._number(fields[idx['vco2']]) * c.vco2_scale
-            ve = self._number(fields[idx['ve']]) if 've' in idx else math.nan
-        except (IndexError, ValueError):
-            self.stats.garbage += 1
-            return None
+        idx = self._index
+        names = self._fields_index()
+        values: dict[str, float] = {}
+        for key in ('t', 'vo2', 'vco2', 've'):
+            if key not in idx:
+                continue
+            try:
+                text = fields[idx[key]]
+                if key == 't':
+                    if c.decimal_comma and '%' not in c.time_format:
+                        text = text.replace(',', '.')
+                    values[key] = parse_time_s(text, c.time_format)
+                else:
+                    values[key] = self._number(text)
+            except (IndexError, ValueError, OverflowError):
+                column = str(names[key])
+                self.stats.bad_columns[column] = self.stats.bad_columns.get(column, 0) + 1
+                self.stats.garbage += 1
+                return None
         self.stats.breaths += 1
-        return BreathSample(t, vo2, vco2, math.nan, ve, self.source)
+        return BreathSample(values['t'], values['vo2'] * c.vo2_scale,
+                            values['vco2'] * c.vco2_scale, math.nan,
+                            values.get('ve', math.nan), self.source)
+
+    def missing_columns(self) -> list[str]:
+        """Configured column names no header line held (all of them before any header)."""
+        if self._index is not None:
+            return []
+        return [str(v) for v in self._fields_index().values()
+                if isinstance(v, str) and v not in self.stats.first_fields]
 
 
 class BreathSource(abc.ABC):
