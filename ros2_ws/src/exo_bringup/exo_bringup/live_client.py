@@ -70,15 +70,16 @@ class LiveClient:
         try:
             for frame in self.ws:
                 with self._lock:
-                    self._handle(frame)
-                    self._lock.notify_all()
+                    if self._handle(frame):
+                        self._lock.notify_all()
         except Exception:  # noqa: BLE001 - the connection closed: the waits time out
             pass
         with self._lock:
             self._closed = True
             self._lock.notify_all()
 
-    def _handle(self, frame: str | bytes) -> None:
+    def _handle(self, frame: str | bytes) -> bool:
+        """Take one frame; True if a waiter should look now (not for data: they poll)."""
         if isinstance(frame, str):
             msg = json.loads(frame)
             op = msg.get('op')
@@ -95,7 +96,7 @@ class LiveClient:
                     self.services[service['name']] = service
             elif op == 'serviceCallFailure':
                 self._responses[msg['callId']] = (False, msg.get('message', ''))
-            return
+            return True
         if frame[0] == 0x01:
             sub_id, log_time = struct.unpack_from('<IQ', frame, 1)
             topic = self._sub_topic.get(sub_id)
@@ -105,12 +106,16 @@ class LiveClient:
                 kept.append((log_time, bytes(frame[13:])))
                 if len(kept) > self.keep:
                     del kept[:len(kept) - self.keep]
-        elif frame[0] == 0x03:
+            return False
+        if frame[0] == 0x03:
             _, call_id, enc_len = struct.unpack_from('<III', frame, 1)
             self._responses[call_id] = (True, bytes(frame[13 + enc_len:]))
+            return True
+        return False
 
     def wait_for(self, condition: Any, timeout_s: float) -> bool:
-        """Wait until ``condition(self)`` holds (checked under the receive lock)."""
+        """Wait until ``condition(self)`` holds: checked under the receive lock at each
+        advertisement or service answer and every 0.1 s (message data does not wake it)."""
         deadline = time.monotonic() + timeout_s
         with self._lock:
             while not condition(self):

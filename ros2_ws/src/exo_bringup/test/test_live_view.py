@@ -101,18 +101,33 @@ def _trigger(client: LiveClient, name: str) -> tuple[bool, str]:
     return response.success, response.message
 
 
-def _decoded(client: LiveClient, topic: str) -> list:
+def _decoded(client: LiveClient, topic: str, last: int | None = None) -> list:
+    """The kept messages of ``topic`` (the newest ``last``), decoded by the advertised schema."""
     channel = client.channels[topic]
     decode = decoder(channel['schemaName'], channel['schema'])
     with client._lock:
         frames = list(client.messages[topic])
-    return [decode(payload) for _, payload in frames]
+    return [decode(payload) for _, payload in frames[-last if last else 0:]]
 
 
-def test_live_view_streams_decodes_and_stops_the_drive(live_graph) -> None:
+def test_live_view_streams_decodes_and_stops_the_drive(live_graph, make_node,
+                                                      spin_until) -> None:
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
     ports, procs = live_graph
+    # the same topics straight from ROS, to tell a silent node from a live_view fault
+    direct = {topic: 0 for topic in LOOP}
+    observer = make_node(Node, 'live_view_test_observer')
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    from exo_msgs.msg import AnkleSensors, MotorCommand, TorqueSetpoint
+    for topic, cls in zip(LOOP, (AnkleSensors, TorqueSetpoint, MotorCommand), strict=True):
+        observer.create_subscription(cls, topic, lambda _, t=topic: direct.__setitem__(
+            t, direct[t] + 1), qos, raw=True)
     with _connect(ports['live_view']) as viewer, _connect(ports['live_view_motion']) as operator:
-        assert viewer.server_info.get('capabilities') == ['services']
+        assert viewer.wait_for(lambda c: c.server_info, 30.0)
+        assert viewer.server_info['capabilities'] == ['services']
+        assert operator.wait_for(lambda c: '/exo/drive/arm' in c.services, 30.0)
         assert viewer.wait_for(lambda c: set(LOOP) | {STATE} <= set(c.channels), 60.0), \
             sorted(viewer.channels)
         assert {'/exo/drive/estop', '/exo/drive/arm', '/exo/drive/reset'} <= set(viewer.services)
@@ -124,8 +139,8 @@ def test_live_view_streams_decodes_and_stops_the_drive(live_graph) -> None:
             assert channel['schema'] == store.generate_msgdef(channel['schemaName'],
                                                                ros_version=2)[0]
         viewer.subscribe([*LOOP, STATE])
-        assert viewer.wait_for(lambda c: all(c.counts[t] >= 200 for t in LOOP), 60.0), \
-            dict(viewer.counts)
+        assert spin_until(lambda: all(viewer.counts[t] >= 200 for t in LOOP), timeout_s=60.0), \
+            f'through live_view {dict(viewer.counts)}, straight from ROS {direct}'
         sensors = _decoded(viewer, '/exo/sensors')
         ticks = [m.tick for m in sensors]
         assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks)
@@ -139,22 +154,26 @@ def test_live_view_streams_decodes_and_stops_the_drive(live_graph) -> None:
         assert viewer.wait_for(lambda c: c.counts[STATE] >= 1, 10.0)
         assert not _decoded(viewer, STATE)[-1].armed
 
-        # arm through the server that allows it (real time: once commands flow), then e-stop
-        for _ in range(10):
+        # arm through the server that allows it (real time: once commands flow) until the motor
+        # moves; a protective stop of a starved loop on a loaded machine is reset and re-armed
+        def moving(c: LiveClient) -> bool:
+            return any(abs(m.motor_velocity_rad_s) > 1.0
+                       for m in _decoded(c, '/exo/sensors', last=50))
+
+        for _ in range(5):
             success, message = _trigger(operator, '/exo/drive/arm')
-            if success:
+            if success and viewer.wait_for(moving, 15.0):
                 break
+            _trigger(operator, '/exo/drive/reset')
             time.sleep(0.5)
         assert success, message
-        assert viewer.wait_for(lambda c: any(s.state == STATE_ARMED
-                                             for s in _decoded(c, STATE)), 10.0)
-        moving = viewer.counts['/exo/sensors']
-        assert viewer.wait_for(lambda c: c.counts['/exo/sensors'] > moving + 200, 30.0)
-        assert max(abs(m.motor_velocity_rad_s) for m in _decoded(viewer, '/exo/sensors')) > 1.0
+        assert moving(viewer), 'armed drive never moved the motor'
+        assert any(s.state == STATE_ARMED for s in _decoded(viewer, STATE))
 
         success, message = _trigger(viewer, '/exo/drive/estop')  # always allowed
         assert success, message
-        assert viewer.wait_for(lambda c: _decoded(c, STATE)[-1].state == STATE_STOPPED, 10.0)
+        assert viewer.wait_for(lambda c: _decoded(c, STATE, last=1)[-1].state == STATE_STOPPED,
+                               10.0)
         stopped = viewer.counts['/exo/sensors']
         assert viewer.wait_for(lambda c: c.counts['/exo/sensors'] > stopped + 150, 30.0)
         tail = _decoded(viewer, '/exo/sensors')[-50:]
