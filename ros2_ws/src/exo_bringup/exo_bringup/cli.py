@@ -6,6 +6,8 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 
+from exo_bringup.cliutil import run
+
 
 def _demo(argv: list[str]) -> int:
     from exo_bringup import demo
@@ -108,11 +110,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f'exo: {what}\n{usage()}', file=sys.stderr)
         return 2
     func, _ = SUBCOMMANDS[argv[0]]
-    try:
-        return func(argv[1:])
-    except KeyboardInterrupt:
-        print('exo: interrupted', file=sys.stderr)
-        return 130
+    # one convention for every subcommand (exo_safety.cli): a bad input that escaped the
+    # subcommand's own checks is one line and exit 2, an unexpected error one line and exit 1
+    return run(f'exo {argv[0]}', lambda: func(argv[1:]))
 
 
 if __name__ == '__main__':

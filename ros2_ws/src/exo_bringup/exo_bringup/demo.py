@@ -22,7 +22,7 @@ import time
 from typing import Any
 
 from exo_bringup import analysis, bagio
-from exo_bringup.cliutil import ArgumentParser
+from exo_bringup.cliutil import ArgumentParser, int_in, report
 from exo_bringup.graph import GraphError, GraphRunner, load_config
 from exo_bringup.paths import bags_dir
 
@@ -178,10 +178,12 @@ def format_table(summary: dict[str, Any]) -> str:
 
 def main(argv: list[str]) -> int:
     parser = ArgumentParser(prog='exo demo', description=__doc__.splitlines()[0])
-    parser.add_argument('--strides', type=int, default=30, help='strides to run (default 30)')
+    parser.add_argument('--strides', type=int_in(2, 20_000), default=30,
+                        help='strides to run (default 30)')
     parser.add_argument('--out', type=pathlib.Path, default=None,
                         help='output folder (default bags/demo/<UTC timestamp>)')
-    parser.add_argument('--seed', type=int, default=1, help='plant random seed (default 1)')
+    parser.add_argument('--seed', type=int_in(0, 2**63 - 1), default=1,
+                        help='plant random seed (default 1)')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     parser.add_argument('--config', default=DEFAULT_CONFIG, help='graph configuration YAML')
     parser.add_argument('--no-progress', action='store_true')
@@ -192,7 +194,6 @@ def main(argv: list[str]) -> int:
         summary = run_demo(ns.strides, out, ns.seed, ns.storage, ns.config,
                            show_progress=not ns.no_progress)
     except DemoError as exc:
-        print(f'exo demo: {exc}', file=sys.stderr)
-        return 1
+        return report('exo demo', exc)
     print(format_table(summary))
     return 0

@@ -5,14 +5,13 @@ graph in lockstep (``--graph``), printing the thesis metrics (ch. 4.2.5)."""
 from __future__ import annotations
 
 import json
-import sys
 import time
 from typing import Any
 
 import numpy as np
 
 from exo_bringup import analysis
-from exo_bringup.cliutil import ArgumentParser
+from exo_bringup.cliutil import ArgumentParser, float_in, int_in, report
 from exo_bringup.offline import run_offline
 from exo_bringup.plants import PLANT_MODELS, make_ankle_plant
 from exo_high_level.core.gait_phase import GaitPhase, GaitPhaseParams
@@ -94,10 +93,10 @@ def main(argv: list[str]) -> int:
     parser = ArgumentParser(prog='exo sim', description=__doc__.splitlines()[0])
     parser.add_argument('--high', default='time', help=f'one of {", ".join(GENERATOR_IDS)}')
     parser.add_argument('--low', default='pd', help=f'one of {", ".join(CONTROLLER_IDS)}')
-    parser.add_argument('--strides', type=int, default=120)
-    parser.add_argument('--warmup-strides', type=int, default=20)
-    parser.add_argument('--seed', type=int, default=1)
-    parser.add_argument('--rate-hz', type=float, default=500.0)
+    parser.add_argument('--strides', type=int_in(1, 20_000), default=120)
+    parser.add_argument('--warmup-strides', type=int_in(0, 20_000), default=20)
+    parser.add_argument('--seed', type=int_in(0, 2**63 - 1), default=1)
+    parser.add_argument('--rate-hz', type=float_in(10.0, 20_000.0), default=500.0)
     parser.add_argument('--graph', action='store_true', help='run through the lockstep ROS graph')
     parser.add_argument('--plant', choices=PLANT_MODELS, default='simple')
     parser.add_argument('--spring', default='ch4', help='full plant: ch4, S1 ... S6')
@@ -114,8 +113,7 @@ def main(argv: list[str]) -> int:
                          parse_sets(ns.set_high), parse_sets(ns.set_low), ns.graph,
                          plant=ns.plant, spring=ns.spring)
     except ValueError as exc:
-        print(f'exo sim: {exc}', file=sys.stderr)
-        return 1
+        return report('exo sim', exc)
     if ns.json:
         print(json.dumps(result, sort_keys=True))
     else:

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from exo_bringup.cliutil import ArgumentParser
+from exo_bringup.cliutil import ArgumentParser, float_in, int_in, report
 from exo_bringup.offline import run_offline
 from exo_bringup.paths import bags_dir
 from exo_bringup.plants import PLANT_MODELS, make_ankle_plant
@@ -227,16 +227,17 @@ def main(argv: list[str]) -> int:
     parser = ArgumentParser(prog='exo tune', description=__doc__.splitlines()[0])
     parser.add_argument('--low', default='pd', help=f'one of {", ".join(CONTROLLER_IDS)}')
     parser.add_argument('--high', default='time', help=f'one of {", ".join(GENERATOR_IDS)}')
-    parser.add_argument('--strides', type=int, default=4,
+    parser.add_argument('--strides', type=int_in(1, 10_000), default=4,
                         help='strides per PD-step trial (default 4)')
-    parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--seed', type=int_in(0, 2**63 - 1), default=1)
     parser.add_argument('--plant', choices=PLANT_MODELS, default='simple',
                         help='plant model (default simple)')
-    parser.add_argument('--learning-strides', type=int, default=40,
+    parser.add_argument('--learning-strides', type=int_in(1, 10_000), default=40,
                         help='strides per learning-step trial (default 40)')
-    parser.add_argument('--target-strides', type=float, default=10.0,
+    parser.add_argument('--target-strides', type=float_in(0.0, 10_000.0, lo_open=True),
+                        default=10.0,
                         help='learning step: strides to steady state (default 10, ch. 4.2.5)')
-    parser.add_argument('--seeds', type=int, nargs='+', default=None,
+    parser.add_argument('--seeds', type=int_in(0, 2**63 - 1), nargs='+', default=None,
                         help='learning step: walks averaged per trial (default: --seed)')
     parser.add_argument('--skip-pd', action='store_true',
                         help='learning controllers: keep the Table 4.4 K_p, K_d (no PD step)')
@@ -251,15 +252,12 @@ def main(argv: list[str]) -> int:
         parser.error(f'--strides must be >= 3, got {ns.strides}')
     if ns.learning_strides < 8:
         parser.error(f'--learning-strides must be >= 8, got {ns.learning_strides}')
-    if not (math.isfinite(ns.target_strides) and ns.target_strides > 0.0):
-        parser.error(f'--target-strides must be > 0, got {ns.target_strides}')
     names = {name for name, *_ in param_specs(ns.low)}
     learning = learning_gain_name(ns.low) is not None
     pd_step = {'kp_rad_per_nm', 'kd_s'} <= names and not (learning and ns.skip_pd)
     if not pd_step and not learning:
-        print(f'exo tune: controller {ns.low!r} has neither kp_rad_per_nm / kd_s nor a learning '
-              f'gain to tune', file=sys.stderr)
-        return 1
+        return report('exo tune', f'controller {ns.low!r} has neither kp_rad_per_nm / kd_s nor '
+                                  f'a learning gain to tune')
     from tqdm import tqdm
     out: dict[str, Any] = {'low': ns.low, 'high': ns.high, 'seed': ns.seed, 'plant': ns.plant}
     fixed: dict[str, float] = {}
@@ -267,8 +265,7 @@ def main(argv: list[str]) -> int:
     try:
         ns.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        print(f'exo tune: cannot write {ns.out}: {exc.strerror}', file=sys.stderr)
-        return 1
+        return report('exo tune', f'cannot write {ns.out}: {exc.strerror}')
     try:
         if pd_step:
             bar = tqdm(total=TuningParams().max_runs, desc='tune PD', unit='run', file=sys.stderr)
@@ -300,12 +297,13 @@ def main(argv: list[str]) -> int:
             plot_learning(block, figure)
             block['figure'] = str(figure)
             out['learning'] = block
-    except (ValueError, TuningError) as exc:
+    except ValueError as exc:
+        return report('exo tune', exc)
+    except TuningError as exc:  # the procedure found no gain: a result, not a bad input
         print(f'exo tune: {exc}', file=sys.stderr)
         return 1
     except OSError as exc:
-        print(f'exo tune: cannot write {ns.out}: {exc.strerror}', file=sys.stderr)
-        return 1
+        return report('exo tune', f'cannot write {ns.out}: {exc.strerror}')
     if ns.json:
         from exo_bringup.experiments.common import to_jsonable
         print(json.dumps(to_jsonable(out), sort_keys=True))

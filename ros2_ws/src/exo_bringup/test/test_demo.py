@@ -81,9 +81,11 @@ def test_bad_arguments_give_one_line_and_nonzero_exit(tmp_path: pathlib.Path) ->
     res = _exo_demo('--strides', 'many')
     assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1, res.stderr
-    assert "invalid int value: 'many'" in res.stderr
-    res = _exo_demo('--strides', '1', '--out', str(tmp_path / 'x'))
-    assert res.returncode == 1 and '--strides must be >= 2' in res.stderr
+    assert "expected an integer, got 'many'" in res.stderr
+    for bad in ('1', '99999999999999999999', '-3'):
+        res = _exo_demo('--strides', bad, '--out', str(tmp_path / 'x'))
+        assert res.returncode == 2 and 'argument --strides: must be in [2, ' in res.stderr
+        assert len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert not (tmp_path / 'x').exists()
 
 
@@ -91,7 +93,7 @@ def test_unwritable_output_gives_one_line(tmp_path: pathlib.Path) -> None:
     blocker = tmp_path / 'file'
     blocker.write_text('not a folder')
     res = _exo_demo('--out', str(blocker / 'sub' / 'run'), '--strides', '2')
-    assert res.returncode == 1
+    assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert 'cannot create' in res.stderr
 

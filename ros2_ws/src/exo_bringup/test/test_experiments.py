@@ -82,7 +82,7 @@ def test_torque_grid_is_reproducible_for_a_seed(grid, tmp_path) -> None:
 def test_refuses_existing_output_folder(grid, capsys) -> None:
     data, tmp = grid
     before = (tmp / 'run' / 'results.json').read_text(encoding='utf-8')
-    assert cli.main(['torque-grid', *TINY, '--out', str(tmp / 'run')]) == 1
+    assert cli.main(['torque-grid', *TINY, '--out', str(tmp / 'run')]) == 2
     assert 'already exists' in capsys.readouterr().err
     assert (tmp / 'run' / 'results.json').read_text(encoding='utf-8') == before
 
@@ -95,7 +95,7 @@ def test_failed_run_leaves_no_folder(tmp_path, monkeypatch, capsys) -> None:
         raise common.ExperimentError('condition failed')
 
     monkeypatch.setattr(torque_grid, 'run', boom)
-    assert cli.main(['torque-grid', *TINY, '--out', str(tmp_path / 'x')]) == 1
+    assert cli.main(['torque-grid', *TINY, '--out', str(tmp_path / 'x')]) == 2
     assert 'condition failed' in capsys.readouterr().err
     assert not (tmp_path / 'x').exists() and not (tmp_path / 'x.partial').exists()
 
@@ -146,7 +146,7 @@ def test_ilc_gain_compare_refuses_a_bad_baseline(tmp_path, capsys) -> None:
     other.write_text(json.dumps({'experiment': 'torque-grid'}))
     for bad in (other, tmp_path / 'missing.json'):
         rc = cli.main(['ilc-gain', *TINY, '--compare', str(bad), '--out', str(tmp_path / 'x')])
-        assert rc == 1
+        assert rc == 2
         assert '--compare' in capsys.readouterr().err
         assert not (tmp_path / 'x').exists() and not (tmp_path / 'x.partial').exists()
     with pytest.raises(SystemExit) as exc:

@@ -26,6 +26,7 @@ from exo_plant_sim.core.passive_walk import (
     summary,
 )
 from exo_plant_sim.core.springs import SPRINGS
+from exo_safety.cli import int_in
 
 
 class _Parser(argparse.ArgumentParser):
@@ -38,9 +39,12 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command')
     pw = sub.add_parser('passive-walk', help='motor-fixed passive walking stiffness calibration')
     pw.add_argument('--spring', required=True, help=f'spring id: {", ".join(SPRINGS)}')
-    pw.add_argument('--strides', type=int, default=100, help='recorded strides per session')
-    pw.add_argument('--sessions', type=int, default=3, help='sessions averaged (default 3)')
-    pw.add_argument('--seed', type=int, default=0, help='generator seed (default 0)')
+    pw.add_argument('--strides', type=int_in(1, 20_000), default=100,
+                    help='recorded strides per session')
+    pw.add_argument('--sessions', type=int_in(1, 1000), default=3,
+                    help='sessions averaged (default 3)')
+    pw.add_argument('--seed', type=int_in(0, 2**63 - 1), default=0,
+                    help='generator seed (default 0)')
     pw.add_argument('--json', action='store_true', help='print the result as JSON')
     pw.add_argument('--out', default=None,
                     help='figure directory or .png path (default bags/plant/)')

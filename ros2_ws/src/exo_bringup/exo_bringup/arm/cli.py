@@ -13,23 +13,25 @@ and ``p`` in the same force-per-length unit).
 
 from __future__ import annotations
 
-import argparse
 import json
 import pathlib
 import sys
 from collections.abc import Sequence
 
+from exo_bringup.cliutil import ArgumentParser, float_in
 from exo_bringup.paths import bags_dir
 from exo_low_level.arm.regions import region_radii
 
 
 def _regions(argv: Sequence[str]) -> int:
-    parser = argparse.ArgumentParser(prog='arm regions',
+    parser = ArgumentParser(prog='arm regions',
                                      description='a_i and a_r from eq. 3.17 (thesis ch. 3.3.1)')
-    parser.add_argument('--k1', type=float, required=True, help='stiffness scale k_1 (N/m)')
-    parser.add_argument('--a', type=float, required=True, help='stiffness width a (1/m^2)')
-    parser.add_argument('--a-h', type=float, required=True, help='human-region radius a_h (m)')
-    parser.add_argument('--p', type=float, required=True,
+    finite = float_in(-1e12, 1e12)  # finite; the ranges are checked by region_radii
+    parser.add_argument('--k1', type=finite, required=True, help='stiffness scale k_1 (N/m)')
+    parser.add_argument('--a', type=finite, required=True, help='stiffness width a (1/m^2)')
+    parser.add_argument('--a-h', type=finite, required=True,
+                        help='human-region radius a_h (m)')
+    parser.add_argument('--p', type=finite, required=True,
                         help='quantization step p (same unit as k1)')
     parser.add_argument('--json', action='store_true', help='print JSON')
     args = parser.parse_args(list(argv))
@@ -61,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == 'regions':
         return _regions(argv[1:])
-    parser = argparse.ArgumentParser(prog='arm', description='rehabilitation-arm scenarios '
+    parser = ArgumentParser(prog='arm', description='rehabilitation-arm scenarios '
                                      '(thesis ch. 3.5); "arm regions -h" for the radii')
     parser.add_argument('--scenario', required=True,
                         choices=('sim3d', 'test1', 'test2', 'test3'))
@@ -69,7 +71,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--out', type=pathlib.Path, default=bags_dir('arm'),
                         help='directory for the figure and metrics (default bags/arm)')
     parser.add_argument('--no-figure', action='store_true', help='skip the figure')
-    parser.add_argument('--max-modifier-inverse-gain', type=float, default=None,
+    parser.add_argument('--max-modifier-inverse-gain', type=float_in(0.0, 1e9, lo_open=True),
+                        default=None,
                         help='saturation of the modifier inverse (default: controller default)')
     args = parser.parse_args(argv)
 

@@ -16,7 +16,7 @@ import sys
 import time
 from typing import Any
 
-from exo_bringup.cliutil import ArgumentParser
+from exo_bringup.cliutil import ArgumentParser, float_in, int_in, report
 from exo_bringup.experiments import common
 
 EXPERIMENTS = ('torque-grid', 'ilc-gain', 'stiffness', 'model-error')
@@ -39,15 +39,15 @@ def _module(name: str) -> Any:
 def parser() -> ArgumentParser:
     p = ArgumentParser(prog='exo experiment', description=__doc__.splitlines()[0])
     p.add_argument('name', help=f'one of {", ".join(EXPERIMENTS)}')
-    p.add_argument('--strides', type=int, default=None,
+    p.add_argument('--strides', type=int_in(1, 20_000), default=None,
                    help='analysed strides per condition (default 100; --quick: a few)')
-    p.add_argument('--warmup', type=int, default=None,
+    p.add_argument('--warmup', type=int_in(0, 20_000), default=None,
                    help='warm-up strides before the analysed ones (default 20)')
-    p.add_argument('--seeds', type=int, nargs='+', default=None,
+    p.add_argument('--seeds', type=int_in(0, 2**63 - 1), nargs='+', default=None,
                    help='walk seeds (default 1); every condition runs once per seed')
     p.add_argument('--plant', default='full', choices=('simple', 'full'),
                    help='plant model (default full)')
-    p.add_argument('--jobs', type=int, default=common.default_jobs(),
+    p.add_argument('--jobs', type=int_in(1, 256), default=common.default_jobs(),
                    help='worker processes (default: all cores)')
     p.add_argument('--out', type=pathlib.Path, default=None, help='results folder (must not exist)')
     p.add_argument('--quick', action='store_true',
@@ -56,10 +56,11 @@ def parser() -> ArgumentParser:
                    help='torque-grid: tune K_p, K_d per controller by the ch. 4.2.5 procedure')
     p.add_argument('--json', action='store_true', help='print the results JSON on stdout')
     g = p.add_argument_group('ilc-gain only (defaults: the printed eq. 5.6 and the full design)')
-    g.add_argument('--learning-filter-hz', type=float, default=None, metavar='F',
+    g.add_argument('--learning-filter-hz', type=float_in(0.0, 1e4, lo_open=True), default=None,
+                   metavar='F',
                    help='zero-phase low-pass (Q filter) cut-off of the learned trajectory, Hz '
                         '(not in eq. 5.6; default off)')
-    g.add_argument('--lookahead-s', type=float, default=None, metavar='D',
+    g.add_argument('--lookahead-s', type=float_in(0.0, 10.0), default=None, metavar='D',
                    help='look-ahead D of eq. 4.23, s (not in eq. 5.6; default 0; Table 4.4: '
                         '0.022)')
     g.add_argument('--compare', type=pathlib.Path, default=None, metavar='RESULTS_JSON',
@@ -100,8 +101,7 @@ def main(argv: list[str]) -> int:
             result['wall_s'] = time.monotonic() - t0
             common.write_json(folder.path('results.json'), result)
     except (common.ExperimentError, ValueError) as exc:
-        print(f'exo experiment: {exc}', file=sys.stderr)
-        return 1
+        return report('exo experiment', exc)
     if ns.json:
         print(json.dumps(common.to_jsonable(result), sort_keys=True))
     else:
