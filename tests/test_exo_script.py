@@ -112,3 +112,44 @@ def test_cmake_fix_fails_clearly_when_wheels_change(tmp_path: pathlib.Path) -> N
 def test_console_script_installed_where_ros2_run_looks(pkg: str, exe: str) -> None:
     path = ROOT / 'ros2_ws' / 'install' / pkg / 'lib' / pkg / exe
     assert path.is_file() and os.access(path, os.X_OK), path
+
+
+def test_concurrent_calls_on_a_built_tree_both_run() -> None:
+    procs = [subprocess.Popen([str(EXO), 'env', '--', 'python', '-c', 'print("ok")'],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0 and out.strip() == 'ok', err
+        assert 'No module named' not in err
+
+
+def test_a_call_waits_while_another_holds_the_setup_lock(tmp_path: pathlib.Path) -> None:
+    """The lock a set-up or rebuild holds: ./exo says it waits, and proceeds once released."""
+    import fcntl
+    lock = tmp_path / 'setup.lock'
+    env = {**os.environ, 'EXO_SETUP_LOCK': str(lock)}
+    with open(lock, 'w') as held:
+        fcntl.flock(held, fcntl.LOCK_EX)  # as a set-up in progress would
+        proc = subprocess.Popen([str(EXO), 'env', '--', 'python', '-c', 'print("after")'],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=env)
+        line = proc.stderr.readline()  # blocks until the script reports the wait
+        assert 'waiting for another ./exo' in line, line
+        assert proc.poll() is None  # still waiting: the lock is held
+        fcntl.flock(held, fcntl.LOCK_UN)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0 and out.strip() == 'after', err
+
+
+def test_stamps_are_written_only_when_a_step_finished() -> None:
+    """An interrupted set-up or build leaves no stamp (so the next call redoes it), and a venv
+    left incomplete is removed and made again."""
+    text = EXO.read_text()
+    venv = text[text.index('ensure_venv() {'):text.index('# colcon build of ros2_ws')]
+    assert venv.index('.exo-venv-incomplete"  #') < venv.index('pip install')
+    assert venv.rindex('echo "$want" >"$VENV/.exo-venv-stamp"') > venv.index('fix_cmake_paths')
+    assert 'rm -rf "$VENV"' in venv
+    build = text[text.index('ensure_build() {'):text.index('enter_env() {')]
+    assert build.index('rm -f "$WS/.exo-build-stamp"') < build.index('colcon" build')
+    assert build.index('echo "$want" >"$WS/.exo-build-stamp"') > build.index('colcon" build')
