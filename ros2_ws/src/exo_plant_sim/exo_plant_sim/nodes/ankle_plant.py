@@ -34,25 +34,23 @@ Physical constants are read-only parameters (set at start, e.g. with ``-p delay_
 
 from __future__ import annotations
 
-import time
+from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
 )
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 
 from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand, PlantGroundTruth
 from exo_plant_sim.core.human_gait import GaitParams
 from exo_plant_sim.core.interface import AnkleDevice, SensorSample
 from exo_plant_sim.core.simple_plant import SimpleAnklePlant, SimplePlantParams
-from exo_safety.drive import DriveSafety
+from exo_safety.guard import GuardLimits
 from exo_safety.limits import SafetyFileError, ankle_guard_limits
-from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
+from exo_safety.plant_node import PlantNode
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, run_node
 
 # (name, default, min, max, description) of the simple plant's physical constants
 _PLANT_PARAMS = (
@@ -88,38 +86,20 @@ def _full_defaults() -> dict[str, object]:
     return {f.name: getattr(defaults, f.name) for f in dataclasses.fields(AnklePlantParams)}
 
 
-def stamp_of(time_s: float, epoch_ns: int = 0) -> Time:
-    """builtin_interfaces/Time of a simulation time in seconds (exact integer nanoseconds),
-    counted from ``epoch_ns`` (the wall-clock start of a lockstep run, so bags show the date)."""
-    ns = int(round(time_s * 1e9)) + epoch_ns
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-class AnklePlantNode(FaultLatch, Node):
+class AnklePlantNode(PlantNode):
     """See the module docstring."""
+
+    device_kind = 'ankle'
+    safety_prefix = '/exo'
+    min_subscribers_param = 'min_sensor_subscribers'
 
     def __init__(self, device: AnkleDevice | None = None, **kwargs: object) -> None:
         super().__init__('ankle_plant', **kwargs)
-        self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
-            description='lockstep or realtime', read_only=True))
-        self.declare_parameter('rate_hz', 500.0, _float_param(
-            'rate_hz', 10.0, 5000.0, 'control loop rate (thesis: 500 Hz)', True))
+        self._declare_stepping_parameters(rate_text='control loop rate (thesis: 500 Hz)',
+                                          min_subscribers=2)
         self.declare_parameter('seed', 0, ParameterDescriptor(
             description='seed of the plant random generator', read_only=True,
             integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter('sim_epoch_ns', 0, ParameterDescriptor(
-            description='lockstep: wall-clock time (ns since 1970) of sim time 0, so bags '
-                        'show the real date (the graph runner sets the run start)',
-            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**62,
-                                                        step=1)]))
-        self.declare_parameter('lockstep_timeout_s', 1.0, _float_param(
-            'lockstep_timeout_s', 0.01, 60.0, 'lockstep: wall time to wait for a command', False))
-        self.declare_parameter('autostart', True, ParameterDescriptor(
-            description='lockstep: send tick 0 once min_sensor_subscribers are matched',
-            read_only=True))
-        self.declare_parameter('min_sensor_subscribers', 2, ParameterDescriptor(
-            description='lockstep autostart: subscribers of /exo/sensors to wait for',
-            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
         self.declare_parameter('publish_ground_truth', True, ParameterDescriptor(
             description='publish /exo/ground_truth (analysis only; off in real-time benches)',
             read_only=True))
@@ -142,12 +122,7 @@ class AnklePlantNode(FaultLatch, Node):
                     read_only=True))
 
         gp = self.get_parameter
-        self.mode = gp('mode').value
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
-        self.dt_s = 1.0 / gp('rate_hz').value
         self.publish_ground_truth = bool(gp('publish_ground_truth').value)
-        self.epoch_ns = int(gp('sim_epoch_ns').value)
         self.seed = int(gp('seed').value)
         if device is None and model == 'full':
             from exo_plant_sim.core.ankle_plant import AnklePlant, AnklePlantParams
@@ -168,117 +143,45 @@ class AnklePlantNode(FaultLatch, Node):
                                                  STREAM_QOS)
                            if self.publish_ground_truth else None)
         self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', EVENT_QOS)
-        self._clock_pub = (self.create_publisher(Clock, '/clock', STREAM_QOS)
-                           if self.mode == 'lockstep' else None)
         self.create_subscription(MotorCommand, '/exo/motor_command', self._on_command, CONTROL_QOS)
-
         self.sample: SensorSample = self.device.start()
-        self.stopped = False
-        self.started = False
-        self.latched_flags = 0
-        self.lockstep_timeouts = 0
-        self.safety = DriveSafety(self, 'ankle', '/exo', ankle_guard_limits,
-                                  lockstep=self.mode == 'lockstep', stamp=self._now_stamp)
-        self.stale_count = 0
-        self.lockstep_timeouts = 0
         self.rejected_commands = 0
-        self.ignored_commands = 0
-        self._wait_since = time.monotonic()
-        self._status_every = max(1, int(round(1.0 / self.dt_s)))  # 1 s of sim time
-        if self.mode == 'lockstep':
-            self._kick_timer = (self.create_timer(0.02, self._try_autostart)
-                                if gp('autostart').value else None)
-            self._timeout_timer = self.create_timer(0.05, self._check_lockstep_timeout)
-        else:
-            self.started = True
-            self._publish_sample()
-            self.create_timer(self.dt_s, self._on_realtime_tick)
-            # periodic status in the node's own time (wall time in real time); in lockstep it
-            # goes out every second of sim time from the tick loop (_publish_sample)
-            self.create_timer(1.0, self._publish_status)
+        self._start_stepping(self._sensor_pub)
 
-    def _now_stamp(self) -> Time:
-        if self.mode == 'lockstep':
-            return stamp_of(self.sample.time_s if hasattr(self, 'sample') else 0.0,
-                            self.epoch_ns)
-        return self.get_clock().now().to_msg()
+    def make_limits(self, values: dict[str, Any]) -> GuardLimits:
+        return ankle_guard_limits(values)
 
-    def _publish_status(self) -> None:
-        self._publish_faults()
-        self.safety.publish_state()
-
+    # -- PlantNode hooks -------------------------------------------------------------------------
     @staticmethod
     def _measurements(s: SensorSample) -> tuple[float, ...]:
         return (s.ankle_angle_rad, s.ankle_velocity_rad_s, s.pulley_angle_rad,
                 s.pulley_velocity_rad_s, s.motor_velocity_rad_s, s.torque_nm)
 
-    # -- lockstep ------------------------------------------------------------------------------
-    def kick(self) -> None:
-        """Publish tick 0 (lockstep start)."""
-        if not self.started:
-            self.started = True
-            self._wait_since = time.monotonic()
-            self._publish_sample()
+    def _guard_measurements(self) -> tuple[float, ...]:
+        return self._measurements(self.sample)
 
-    def _try_autostart(self) -> None:
-        if self.started:
-            self._kick_timer.cancel()
-            return
-        need = self.get_parameter('min_sensor_subscribers').value
-        if self._sensor_pub.get_subscription_count() >= need:
-            self.kick()
+    def _command(self, msg: MotorCommand) -> tuple[float, ...]:
+        return (msg.desired_motor_velocity_rad_s,)
 
-    def _check_lockstep_timeout(self) -> None:
-        if not self.started or self.stopped:
-            return
-        limit = self.get_parameter('lockstep_timeout_s').value
-        if time.monotonic() - self._wait_since > limit:
-            self.lockstep_timeouts += 1
-            self._raise(FaultStatus.FAULT_LOCKSTEP_TIMEOUT,
-                        f'no command for tick {self.sample.tick} within {limit} s')
-            self.safety.check_measurements(self._measurements(self.sample))
-            self._advance(0.0)
+    def _sample_tick(self) -> int:
+        return self.sample.tick
 
-    def _on_command(self, msg: MotorCommand) -> None:
-        if self.stopped:
-            return
-        if self.mode == 'lockstep':
-            if msg.tick != self.sample.tick:
-                self.ignored_commands += 1
-                return
-            out, _ = self.safety.filter_lockstep(msg.tick, self.sample.tick,
-                                                 (msg.desired_motor_velocity_rad_s,),
-                                                 self._measurements(self.sample))
-            self._advance(out[0])
-        else:
-            # judged now, by this node's clock and its own sample ticks (never msg fields alone)
-            self.safety.offer(msg.tick, self.sample.tick, (msg.desired_motor_velocity_rad_s,))
+    def _sample_time_s(self) -> float:
+        return self.sample.time_s if hasattr(self, 'sample') else 0.0
 
-    def _advance(self, command_rad_s: float) -> None:
+    def _apply(self, command: tuple[float, ...]) -> None:
+        command_rad_s = command[0]
         self.sample = self.device.update(self.dt_s, command_rad_s)
         if self.sample.fault_flags:
             self.rejected_commands += 1
             self._raise(self.sample.fault_flags, f'motor command {command_rad_s!r} rejected')
-        self._wait_since = time.monotonic()
         self._publish_sample()
-
-    # -- realtime ------------------------------------------------------------------------------
-    def _on_realtime_tick(self) -> None:
-        if self.stopped:
-            return
-        trips = self.safety.guard.stale_trips
-        out, _ = self.safety.output(self._measurements(self.sample))
-        self.stale_count += self.safety.guard.stale_trips - trips
-        self._advance(out[0])
 
     # -- output --------------------------------------------------------------------------------
     def _publish_sample(self) -> None:
         s = self.sample
         stamp = self._now_stamp()
-        if self._clock_pub is not None:
-            self._clock_pub.publish(Clock(clock=stamp))
-            if s.tick % self._status_every == 0 and s.tick > 0:
-                self._publish_status()
+        self._clock_tick(stamp)
         msg = AnkleSensors()
         msg.header.stamp = stamp
         msg.header.frame_id = 'ankle'
@@ -331,8 +234,7 @@ class AnklePlantNode(FaultLatch, Node):
         """Stop stepping and stop the motor."""
         if self.stopped:
             return
-        self.stopped = True
-        self.safety.guard.stop(FaultStatus.FAULT_ESTOP, 'node shutting down')
+        super().shutdown()
         self.device.stop()
 
 

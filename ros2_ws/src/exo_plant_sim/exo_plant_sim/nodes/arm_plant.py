@@ -26,21 +26,19 @@ force is the sensor reading (after the sensing delay). All physical settings are
 
 from __future__ import annotations
 
-import time
+from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 
 from exo_msgs.msg import ArmCommand, ArmState, FaultStatus, HumanForce
 from exo_plant_sim.arm.human import ConstantForce, HumanForceModel, RandomForce
 from exo_plant_sim.arm.models import LinearInParametersArm, PlanarArm, RRRArm
 from exo_plant_sim.arm.plant import ArmPlant, ArmPlantParams, ArmSample
-from exo_safety.drive import DriveSafety
+from exo_safety.guard import GuardLimits
 from exo_safety.limits import SafetyFileError, joint_guard_limits
-from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
+from exo_safety.plant_node import PlantNode
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, run_node
 
 # planar: x = [0.4 0.31] m, 1 cm off the ch. 3.5.2 path start; rrr: the ch. 3.5.1 q0
 _DEFAULT_Q0 = {'planar': [-0.10342728, 1.52547469], 'rrr': [2.3, 2.7, 1.2]}
@@ -63,13 +61,6 @@ def _float_param(lo: float, hi: float, text: str, read_only: bool = True) -> Par
         FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)])
 
 
-def stamp_of(time_s: float, epoch_ns: int = 0) -> Time:
-    """builtin_interfaces/Time of a simulation time (exact integer nanoseconds) from
-    ``epoch_ns``."""
-    ns = int(round(time_s * 1e9)) + epoch_ns
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def make_model(arm: str) -> LinearInParametersArm:
     """'planar' (ch. 3.5.2-like testbed) or 'rrr' (ch. 3.5.1 simulation)."""
     if arm == 'planar':
@@ -79,17 +70,20 @@ def make_model(arm: str) -> LinearInParametersArm:
     raise ValueError(f"arm must be 'planar' or 'rrr', got {arm!r}")
 
 
-class ArmPlantNode(FaultLatch, Node):
+class ArmPlantNode(PlantNode):
     """See the module docstring."""
+
+    device_kind = 'arm'
+    safety_prefix = '/arm'
+    min_subscribers_param = 'min_state_subscribers'
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__('arm_plant', **kwargs)
         ro = ParameterDescriptor
+        self._declare_stepping_parameters(rate_range=(1.0, 20000.0), rate_text='control rate',
+                                          min_subscribers=1)
         self.declare_parameter('arm', 'planar', ro(description="'planar' or 'rrr'",
                                                    read_only=True))
-        self.declare_parameter('mode', 'lockstep', ro(description='lockstep or realtime',
-                                                      read_only=True))
-        self.declare_parameter('rate_hz', 500.0, _float_param(1.0, 20000.0, 'control rate'))
         self.declare_parameter('initial_joint_position_rad', [0.0], ro(
             description='q0; [0.0] = the arm default (planar near the ch. 3.5.2 path start, '
                         'rrr the ch. 3.5.1 q0)', read_only=True))
@@ -103,26 +97,10 @@ class ArmPlantNode(FaultLatch, Node):
         self.declare_parameter('seed', 0, ro(
             description='seed of the plant/human generator', read_only=True,
             integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter('sim_epoch_ns', 0, ro(
-            description='lockstep: wall-clock time (ns since 1970) of sim time 0',
-            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**62,
-                                                        step=1)]))
-        self.declare_parameter('lockstep_timeout_s', 1.0, _float_param(
-            0.01, 60.0, 'lockstep: wall time to wait for a command', read_only=False))
-        self.declare_parameter('autostart', True, ro(
-            description='lockstep: send tick 0 once min_state_subscribers are matched',
-            read_only=True))
-        self.declare_parameter('min_state_subscribers', 1, ro(
-            description='lockstep autostart: subscribers of /arm/state to wait for',
-            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
 
         gp = self.get_parameter
-        self.mode = gp('mode').value
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
         arm = gp('arm').value
         model = make_model(arm)
-        self.dt_s = 1.0 / gp('rate_hz').value
         q0 = list(gp('initial_joint_position_rad').value)
         if q0 == [0.0]:
             q0 = _DEFAULT_Q0[arm]
@@ -135,47 +113,30 @@ class ArmPlantNode(FaultLatch, Node):
         self._state_pub = self.create_publisher(ArmState, '/arm/state', STREAM_QOS)
         self._force_pub = self.create_publisher(HumanForce, '/arm/human_force', STREAM_QOS)
         self._fault_pub = self.create_publisher(FaultStatus, '/arm/plant/faults', EVENT_QOS)
-        self._clock_pub = (self.create_publisher(Clock, '/clock', STREAM_QOS)
-                           if self.mode == 'lockstep' else None)
         self.create_subscription(ArmCommand, '/arm/command', self._on_command, CONTROL_QOS)
 
         self.tick = 0
-        self.epoch_ns = int(gp('sim_epoch_ns').value)
-        n_joints, n_task = model.n_joints, model.n_task
-        self.safety = DriveSafety(self, 'arm', '/arm',
-                                  lambda v: joint_guard_limits(v, n_joints, True, n_task),
-                                  lockstep=self.mode == 'lockstep', stamp=self._now_stamp)
-        self._status_every = max(1, int(round(1.0 / self.dt_s)))
-        self.started = False
-        self.stopped = False
-        self.latest_torque_nm = np.zeros(model.n_joints)
-        self.latest_command_tick = -1
         self.rejected_commands = 0
         self.nonfinite_count = 0
-        self.ignored_commands = 0
-        self.stale_count = 0
-        self.lockstep_timeouts = 0
-        self.latched_flags = 0
         self.last_sample: ArmSample | None = None
-        self._wait_since = time.monotonic()
-        if self.mode == 'lockstep':
-            self._kick_timer = (self.create_timer(0.02, self._try_autostart)
-                                if gp('autostart').value else None)
-            self.create_timer(0.05, self._check_lockstep_timeout)
-        else:
-            self.started = True
-            self._publish()
-            self.create_timer(self.dt_s, self._on_realtime_tick)
-            self.create_timer(1.0, self._publish_status)
+        self._start_stepping(self._state_pub)
 
-    def _now_stamp(self) -> Time:
-        if self.mode == 'lockstep':
-            return stamp_of(self.plant.time_s, self.epoch_ns)
-        return self.get_clock().now().to_msg()
+    def make_limits(self, values: dict[str, Any]) -> GuardLimits:
+        model = self.plant.model
+        return joint_guard_limits(values, model.n_joints, True, model.n_task)
 
-    def _publish_status(self) -> None:
-        self._publish_faults()
-        self.safety.publish_state()
+    # -- PlantNode hooks -------------------------------------------------------------------------
+    def _sample_tick(self) -> int:
+        return self.tick
+
+    def _sample_time_s(self) -> float:
+        return self.plant.time_s
+
+    def _publish_sample(self) -> None:
+        self._publish()
+
+    def _guard_measurements(self) -> tuple[float, ...]:
+        return self._measurements()
 
     def _measurements(self) -> tuple[float, ...]:
         s = self.last_sample
@@ -197,34 +158,6 @@ class ArmPlantNode(FaultLatch, Node):
             return RandomForce(rng, n_task, scale_n=float(values[0]))
         raise ValueError(f"human must be 'none', 'constant' or 'random', got {kind!r}")
 
-    # -- lockstep ------------------------------------------------------------------------------
-    def kick(self) -> None:
-        """Publish tick 0 (lockstep start)."""
-        if not self.started:
-            self.started = True
-            self._wait_since = time.monotonic()
-            self._publish()
-
-    def _try_autostart(self) -> None:
-        if self.started:
-            if self._kick_timer is not None:
-                self._kick_timer.cancel()
-            return
-        if self._state_pub.get_subscription_count() >= self.get_parameter(
-                'min_state_subscribers').value:
-            self.kick()
-
-    def _check_lockstep_timeout(self) -> None:
-        if not self.started or self.stopped:
-            return
-        limit = self.get_parameter('lockstep_timeout_s').value
-        if time.monotonic() - self._wait_since > limit:
-            self.lockstep_timeouts += 1
-            self._raise(FaultStatus.FAULT_LOCKSTEP_TIMEOUT,
-                        f'no command for tick {self.tick} within {limit} s: zero torque')
-            self.safety.check_measurements(self._measurements())
-            self._advance(np.zeros(self.plant.model.n_joints))
-
     def _checked_torque(self, msg: ArmCommand) -> np.ndarray:
         n = self.plant.model.n_joints
         tau = np.asarray(msg.joint_torque_nm, float)
@@ -239,34 +172,16 @@ class ArmPlantNode(FaultLatch, Node):
             return np.zeros(n)
         return tau
 
-    def _on_command(self, msg: ArmCommand) -> None:
-        if self.stopped:
-            return
-        if self.mode == 'lockstep':
-            if not self.started or msg.tick != self.tick:
-                self.ignored_commands += 1
-                return
-            out, _ = self.safety.filter_lockstep(msg.tick, self.tick,
-                                                 tuple(self._checked_torque(msg)),
-                                                 self._measurements())
-            self._advance(np.asarray(out, float))
-        else:
-            self.safety.offer(msg.tick, self.tick, tuple(self._checked_torque(msg)))
+    def _command(self, msg: ArmCommand) -> tuple[float, ...]:
+        """The torques as received (the guard refuses a wrong size or non-finite values);
+        ``_checked_torque`` counts and reports what is wrong with them."""
+        self._checked_torque(msg)
+        return tuple(float(v) for v in msg.joint_torque_nm)
 
-    def _advance(self, torque_nm: np.ndarray) -> None:
-        self.plant.step(self.dt_s, torque_nm, self._force)
+    def _apply(self, command: tuple[float, ...]) -> None:
+        self.plant.step(self.dt_s, np.asarray(command, float), self._force)
         self.tick += 1
-        self._wait_since = time.monotonic()
         self._publish()
-
-    # -- realtime ------------------------------------------------------------------------------
-    def _on_realtime_tick(self) -> None:
-        if self.stopped:
-            return
-        trips = self.safety.guard.stale_trips
-        out, _ = self.safety.output(self._measurements())
-        self.stale_count += self.safety.guard.stale_trips - trips
-        self._advance(np.asarray(out, float))
 
     # -- output --------------------------------------------------------------------------------
     def _publish(self) -> None:
@@ -277,10 +192,7 @@ class ArmPlantNode(FaultLatch, Node):
         sample = self.plant.sense(self._force)
         self.last_sample = sample
         stamp = self._now_stamp()
-        if self._clock_pub is not None:
-            self._clock_pub.publish(Clock(clock=stamp))
-            if self.tick % self._status_every == 0 and self.tick > 0:
-                self._publish_status()
+        self._clock_tick(stamp)
         force = HumanForce()
         force.header.stamp = stamp
         force.header.frame_id = 'arm_base'
@@ -314,8 +226,7 @@ class ArmPlantNode(FaultLatch, Node):
 
     def shutdown(self) -> None:
         """Stop stepping (zero torque from here on)."""
-        self.stopped = True
-        self.safety.guard.stop(FaultStatus.FAULT_ESTOP, 'node shutting down')
+        super().shutdown()
 
 
 def main(args: list[str] | None = None) -> int:

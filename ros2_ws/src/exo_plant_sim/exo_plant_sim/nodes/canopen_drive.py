@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from typing import Any
 
 import can
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand
@@ -37,9 +37,10 @@ from exo_plant_sim.drivers.canopen_drive import CanopenAnkleDrive, CanopenDriveP
 from exo_plant_sim.drivers.cia402 import DriveUnits
 from exo_plant_sim.drivers.io_node import IoScaling
 from exo_plant_sim.drivers.sim_slaves import DRIVE_EDS, IO_EDS, SimulatedRig
-from exo_safety.drive import DriveSafety
+from exo_safety.guard import GuardLimits
 from exo_safety.limits import ankle_guard_limits
-from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
+from exo_safety.plant_node import PlantNode
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, run_node
 
 _D = CanopenDriveParams()
 _U = DriveUnits()
@@ -108,17 +109,19 @@ def _descriptor(name: str, default: object, text: str,
     return desc
 
 
-class CanopenDriveNode(FaultLatch, Node):
+class CanopenDriveNode(PlantNode):
     """See the module docstring. ``device`` replaces the CANopen driver (tests)."""
+
+    device_kind = 'ankle'
+    safety_prefix = '/exo'
 
     def __init__(self, device: AnkleDevice | None = None, **kwargs: object) -> None:
         super().__init__('canopen_drive', **kwargs)
-        self.declare_parameter('rate_hz', 500.0, _descriptor(
-            'rate_hz', 500.0, 'control loop rate (thesis: 500 Hz)', (10.0, 2000.0)))
+        # hardware has no lockstep: 'realtime' is the only mode
+        self._declare_stepping_parameters(rate_range=(10.0, 2000.0), modes=('realtime',))
         for name, default, text, bounds in _PARAMS:
             self.declare_parameter(name, default, _descriptor(name, default, text, bounds))
         values = {name: self.get_parameter(name).value for name, *_ in _PARAMS}
-        self.dt_s = 1.0 / self.get_parameter('rate_hz').value
 
         self.rig: SimulatedRig | None = None
         if device is None:
@@ -135,24 +138,32 @@ class CanopenDriveNode(FaultLatch, Node):
         self.create_subscription(MotorCommand, '/exo/motor_command', self._on_command, CONTROL_QOS)
         self.create_service(Trigger, '~/reset_faults', self._on_reset)
 
-        self.stale_count = 0
-        self.latched_flags = 0
-        self.stopped = False
-        self.safety = DriveSafety(self, 'ankle', '/exo', ankle_guard_limits, lockstep=False,
-                                  stamp=lambda: self.get_clock().now().to_msg())
         try:
             self.sample: SensorSample = self.device.start()
         except BaseException:
             self._close_rig()
             raise
         self._last_flags = 0
-        self._publish_sample()
-        self.create_timer(self.dt_s, self._on_tick)
-        self.create_timer(1.0, self._publish_status)
+        self._start_stepping(self._sensor_pub)
 
-    def _publish_status(self) -> None:
-        self._publish_faults()
-        self.safety.publish_state()
+    def make_limits(self, values: dict[str, Any]) -> GuardLimits:
+        return ankle_guard_limits(values)
+
+    # -- PlantNode hooks -------------------------------------------------------------------------
+    def _guard_measurements(self) -> tuple[float, ...]:
+        return self._measurements(self.sample)
+
+    def _command(self, msg: MotorCommand) -> tuple[float, ...]:
+        return (msg.desired_motor_velocity_rad_s,)
+
+    def _sample_tick(self) -> int:
+        return self.sample.tick
+
+    def _sample_time_s(self) -> float:
+        return 0.0  # real time only: stamps come from the node clock
+
+    def _on_realtime_tick(self) -> None:
+        self._on_tick()
 
     @staticmethod
     def _driver_params(v: dict[str, object]) -> CanopenDriveParams:
@@ -181,10 +192,6 @@ class CanopenDriveNode(FaultLatch, Node):
             response_timeout_s=float(v['response_timeout_s']),
             bring_up_timeout_s=float(v['bring_up_timeout_s']),
             reset_fault_on_start=bool(v['reset_fault_on_start']))
-
-    def _on_command(self, msg: MotorCommand) -> None:
-        # judged at receipt by the guard (own clock, own sample ticks, safety-file limits)
-        self.safety.offer(msg.tick, self.sample.tick, (msg.desired_motor_velocity_rad_s,))
 
     @staticmethod
     def _measurements(s: SensorSample) -> tuple[float, ...]:
@@ -287,8 +294,7 @@ class CanopenDriveNode(FaultLatch, Node):
         """Stop the loop, bring the drive to zero and disable it, close the simulated rig."""
         if self.stopped:
             return
-        self.stopped = True
-        self.safety.guard.stop(FaultStatus.FAULT_ESTOP, 'node shutting down')
+        super().shutdown()
         try:
             self.device.stop()
         finally:

@@ -28,13 +28,10 @@ the guard lets through but beyond the rig's actuator limit are saturated by the 
 from __future__ import annotations
 
 import dataclasses
-import time
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 
 from exo_msgs.msg import FaultStatus, HipSensors, KneeAnkleSensors, TorqueSetpoint
 from exo_plant_sim.leg.rigs import (
@@ -43,54 +40,36 @@ from exo_plant_sim.leg.rigs import (
     KneeAnkleRigParams,
     KneeAnkleStanceRig,
 )
-from exo_plant_sim.nodes.ankle_plant import stamp_of
-from exo_safety.drive import DriveSafety
+from exo_safety.guard import GuardLimits
 from exo_safety.limits import SafetyFileError, joint_guard_limits
-from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
+from exo_safety.plant_node import PlantNode
+from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, run_node
 
 
-class _LegPlantNode(FaultLatch, Node):
-    """Lockstep / real-time stepping shared by the two legs; subclasses own the rig."""
+class _LegPlantNode(PlantNode):
+    """The legs as drive boundaries (:class:`~exo_safety.plant_node.PlantNode`); subclasses own
+    the rig and the messages."""
 
     params_cls: type = KneeAnkleRigParams
     sensor_topic = ''
     n_joints = 1
+    device_kind = 'leg'
+    safety_prefix = '/exo'
+    min_subscribers_param = 'min_sensor_subscribers'
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
-        self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
-            description='lockstep or realtime', read_only=True))
-        self.declare_parameter('rate_hz', 500.0, ParameterDescriptor(
-            description='control loop rate', read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=10.0, to_value=5000.0)]))
+        self._declare_stepping_parameters(rate_text='control loop rate', min_subscribers=1)
         self.declare_parameter('seed', 0, ParameterDescriptor(
             description='seed of the rig random generator (human variability, noise)',
             read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1,
                                                         step=1)]))
-        self.declare_parameter('sim_epoch_ns', 0, ParameterDescriptor(
-            description='lockstep: wall-clock time (ns since 1970) of sim time 0',
-            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**62,
-                                                        step=1)]))
-        self.declare_parameter('lockstep_timeout_s', 1.0, ParameterDescriptor(
-            description='lockstep: wall time to wait for a setpoint',
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
-        self.declare_parameter('autostart', True, ParameterDescriptor(
-            description='lockstep: send tick 0 once min_sensor_subscribers are matched',
-            read_only=True))
-        self.declare_parameter('min_sensor_subscribers', 1, ParameterDescriptor(
-            description='lockstep autostart: subscribers of the sensor topic to wait for',
-            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
         defaults = self.params_cls()
         for f in dataclasses.fields(self.params_cls):
             self.declare_parameter(f.name, getattr(defaults, f.name), ParameterDescriptor(
                 description=f'rig: {f.name} (see exo_plant_sim/leg/rigs.py)', read_only=True))
         gp = self.get_parameter
-        self.mode = gp('mode').value
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ValueError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
-        self.dt_s = 1.0 / gp('rate_hz').value
         self.seed = int(gp('seed').value)
-        self.epoch_ns = int(gp('sim_epoch_ns').value)
         self.rig_params = self.params_cls(**{
             f.name: gp(f.name).value for f in dataclasses.fields(self.params_cls)})
         self.rig = self._make_rig(np.random.default_rng(self.seed))
@@ -98,41 +77,17 @@ class _LegPlantNode(FaultLatch, Node):
         self._sensor_pub = self.create_publisher(self._sensor_type(), self.sensor_topic,
                                                  STREAM_QOS)
         self._fault_pub = self.create_publisher(FaultStatus, '/exo/leg/faults', EVENT_QOS)
-        self._clock_pub = (self.create_publisher(Clock, '/clock', STREAM_QOS)
-                           if self.mode == 'lockstep' else None)
         self.create_subscription(TorqueSetpoint, '/exo/torque_setpoint', self._on_setpoint,
                                  CONTROL_QOS)
         self.sample = self.rig.start()
-        self.stopped = False
-        self.started = False
-        self.stale_count = 0
-        self.lockstep_timeouts = 0
-        self.ignored_setpoints = 0
-        self.latched_flags = 0
-        self.safety = DriveSafety(self, 'leg', '/exo',
-                                  lambda v: joint_guard_limits(v, self.n_joints),
-                                  lockstep=self.mode == 'lockstep', stamp=self._now_stamp)
-        self._status_every = max(1, int(round(1.0 / self.dt_s)))
-        self._wait_since = time.monotonic()
-        if self.mode == 'lockstep':
-            self._kick_timer = (self.create_timer(0.02, self._try_autostart)
-                                if gp('autostart').value else None)
-            self.create_timer(0.05, self._check_lockstep_timeout)
-        else:
-            self.started = True
-            self._publish_sample()
-            self.create_timer(self.dt_s, self._on_realtime_tick)
-            self.create_timer(1.0, self._publish_status)
+        self._start_stepping(self._sensor_pub)
 
-    def _now_stamp(self) -> Any:
-        if self.mode == 'lockstep':
-            return stamp_of(self.sample.time_s if hasattr(self, 'sample') else 0.0,
-                            self.epoch_ns)
-        return self.get_clock().now().to_msg()
+    def make_limits(self, values: dict[str, Any]) -> GuardLimits:
+        return joint_guard_limits(values, self.n_joints)
 
-    def _publish_status(self) -> None:
-        self._publish_faults()
-        self.safety.publish_state()
+    @property
+    def ignored_setpoints(self) -> int:
+        return self.ignored_commands
 
     # -- subclass hooks --------------------------------------------------------------------------
     def _make_rig(self, rng: np.random.Generator) -> Any:
@@ -156,72 +111,31 @@ class _LegPlantNode(FaultLatch, Node):
     def _fill(self, msg: Any) -> None:
         raise NotImplementedError
 
-    # -- lockstep --------------------------------------------------------------------------------
-    def kick(self) -> None:
-        """Publish tick 0 (lockstep start)."""
-        if not self.started:
-            self.started = True
-            self._wait_since = time.monotonic()
-            self._publish_sample()
+    # -- PlantNode hooks -------------------------------------------------------------------------
+    def _guard_measurements(self) -> tuple[float, ...]:
+        return self._measurements()
 
-    def _try_autostart(self) -> None:
-        if self.started:
-            if self._kick_timer is not None:
-                self._kick_timer.cancel()
-            return
-        if self._sensor_pub.get_subscription_count() >= \
-                self.get_parameter('min_sensor_subscribers').value:
-            self.kick()
+    def _sample_tick(self) -> int:
+        return self.sample.tick
 
-    def _check_lockstep_timeout(self) -> None:
-        if not self.started or self.stopped:
-            return
-        limit = self.get_parameter('lockstep_timeout_s').value
-        if time.monotonic() - self._wait_since > limit:
-            self.lockstep_timeouts += 1
-            self._raise(FaultStatus.FAULT_LOCKSTEP_TIMEOUT,
-                        f'no setpoint for tick {self.sample.tick} within {limit} s')
-            self.safety.check_measurements(self._measurements())
-            self._advance((0.0,) * self.n_joints)
+    def _sample_time_s(self) -> float:
+        return self.sample.time_s if hasattr(self, 'sample') else 0.0
 
     def _on_setpoint(self, msg: TorqueSetpoint) -> None:
-        if self.stopped:
-            return
-        if self.mode == 'lockstep':
-            if msg.tick != self.sample.tick:
-                self.ignored_setpoints += 1
-                return
-            out, _ = self.safety.filter_lockstep(msg.tick, self.sample.tick, self._command(msg),
-                                                 self._measurements())
-            self._advance(out)
-        else:
-            self.safety.offer(msg.tick, self.sample.tick, self._command(msg))
+        self._on_command(msg)
 
-    def _advance(self, torques: tuple[float, ...]) -> None:
+    def _apply(self, torques: tuple[float, ...]) -> None:
         self.sample = self._step(torques)
         if self.sample.fault_flags:
             self._raise(self.sample.fault_flags, f'setpoint of tick {self.sample.tick - 1} '
                         'rejected or saturated')
-        self._wait_since = time.monotonic()
         self._publish_sample()
-
-    # -- realtime --------------------------------------------------------------------------------
-    def _on_realtime_tick(self) -> None:
-        if self.stopped:
-            return
-        trips = self.safety.guard.stale_trips
-        out, _ = self.safety.output(self._measurements())
-        self.stale_count += self.safety.guard.stale_trips - trips
-        self._advance(out)
 
     # -- output ----------------------------------------------------------------------------------
     def _publish_sample(self) -> None:
         s = self.sample
         stamp = self._now_stamp()
-        if self._clock_pub is not None:
-            self._clock_pub.publish(Clock(clock=stamp))
-            if s.tick % self._status_every == 0 and s.tick > 0:
-                self._publish_status()
+        self._clock_tick(stamp)
         msg = self._sensor_type()()
         msg.header.stamp = stamp
         msg.tick = s.tick
@@ -245,8 +159,7 @@ class _LegPlantNode(FaultLatch, Node):
 
     def shutdown(self) -> None:
         """Stop stepping (the rig holds zero exoskeleton torque from here on)."""
-        self.stopped = True
-        self.safety.guard.stop(FaultStatus.FAULT_ESTOP, 'node shutting down')
+        super().shutdown()
 
 
 class KneeAnkleLegNode(_LegPlantNode):
