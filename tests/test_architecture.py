@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
-"""DESIGN.md rules, checked on the source: functional packages never import each other, and
-pure cores never import rclpy."""
+"""docs/architecture.md rules, checked on the source: functional packages never import each
+other, and pure cores never import rclpy."""
 
 from __future__ import annotations
 

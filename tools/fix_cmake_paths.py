@@ -3,7 +3,7 @@
 
 The wheels were built in a manylinux image whose interpreter lived in ``/opt/python/cp311-cp311``;
 their exported ``*rosidl_generator_pyExport.cmake`` targets name that interpreter's include dir and
-numpy's include dir, and CMake's generate step fails on the missing paths (DESIGN.md, toolchain
+numpy's include dir, and CMake's generate step fails on the missing paths (README.md, toolchain
 facts). This rewrites both to the paths of the interpreter running this script.
 
 Idempotent: a second run finds nothing to rewrite and checks that the earlier rewrite is in place.
@@ -63,7 +63,8 @@ def main(argv: list[str]) -> int:
     marker = prefix / MARKER
     if fixed == 0 and not marker.exists():
         print(f'ERROR: fix_cmake_paths: no CMake file under {share} names {OLD_PREFIX!r}; '
-              'the wheels changed, the CMake path fix no longer applies (check DESIGN.md)',
+              'the wheels changed, the CMake path fix no longer applies '
+              '(see README.md, Toolchain notes)',
               file=sys.stderr)
         return 1
     bad = [str(p) for p in exports

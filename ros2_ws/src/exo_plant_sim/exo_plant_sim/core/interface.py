@@ -3,8 +3,8 @@
 
 The low-level torque loop cannot tell the two apart: both are an :class:`AnkleDevice` with
 ``start()``, ``update(dt_s, motor_velocity_command_rad_s)`` and ``stop()``, usable as a context
-manager. Timing convention (lockstep, DESIGN.md): ``start()`` returns the sensor sample of
-tick 0; ``update(dt_s, command_k)`` applies the motor command computed from sample k for
+manager. Timing convention (lockstep, docs/architecture.md): ``start()`` returns the sensor
+sample of tick 0; ``update(dt_s, command_k)`` applies the motor command computed from sample k for
 ``dt_s`` seconds and returns the sample of tick k + 1.
 
 Sign convention (thesis ch. 4.2.2): plantarflexion positive; torque positive in cable tension; the

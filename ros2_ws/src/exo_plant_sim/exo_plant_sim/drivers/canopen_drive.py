@@ -20,7 +20,7 @@ gear, ch. 4.2.1) and is referred to ``pulley_zero_rad``, the pulley angle at whi
 slack (eq. 4.4). The I/O node's counts are scaled by
 :class:`~exo_plant_sim.drivers.io_node.IoScaling`.
 
-Safety (DESIGN.md "Safety, everywhere"): NaN/inf or out-of-range commands are rejected by
+Safety (docs/architecture.md, Safety): NaN/inf or out-of-range commands are rejected by
 :func:`~exo_plant_sim.core.interface.check_command`, counted, and zero velocity is sent. Faults
 latch until :meth:`CanopenAnkleDrive.request_fault_reset` and hold the command at zero:
 
