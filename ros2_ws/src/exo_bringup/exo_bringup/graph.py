@@ -1,11 +1,11 @@
 # SPDX-License-Identifier: Apache-2.0
 """The graph runner: all nodes of a configuration in one process on one executor.
 
-This is the composition pattern (docs/architecture.md): the same node classes that
-``ros2 run`` starts one per process are instantiated here on a single executor, in lockstep
-simulation (the plant publishes /clock and steps only when the command of the current tick arrived; the
-other nodes use sim time) or in real time (the plant steps on a wall timer). Tests and the demo
-use it; ``ros2 run exo_bringup graph --ros-args -p config:=FILE`` runs a configuration standalone.
+This is the composition pattern (docs/architecture.md): the same node classes that ``ros2 run``
+starts one per process are instantiated here on a single executor, in lockstep simulation (the
+plant publishes /clock and steps only when the command of the current tick arrived; the other
+nodes use sim time) or in real time (the plant steps on a wall timer). Tests and the demo use
+it; ``ros2 run exo_bringup graph --ros-args -p config:=FILE`` runs a configuration standalone.
 
 A configuration is an rcl parameter file (every top-level key a node name or ``/**`` holding
 ``ros__parameters``, so launch_ros can hand the same file to each node with ``--params-file``);

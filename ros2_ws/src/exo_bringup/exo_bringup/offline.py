@@ -3,8 +3,9 @@
 
 Per tick k (the lockstep order of docs/architecture.md): the plant's sample k goes to the
 high-level core, its setpoint and sample k to the low-level core, and the command for tick k
-steps the plant to k + 1. Because the nodes of the graph do exactly this with the same cores and float64 messages,
-a lockstep graph run reproduces this loop to rounding (checked to 1e-9 in the tests).
+steps the plant to k + 1. Because the nodes of the graph do exactly this with the same cores and
+float64 messages, a lockstep graph run reproduces this loop to rounding (checked to 1e-9 in the
+tests).
 """
 
 from __future__ import annotations

@@ -1,12 +1,13 @@
 # SPDX-License-Identifier: Apache-2.0
 """The controller's own (nominal) models of the rehabilitation arms: kinematics and regressor.
 
-The controller package may not import the plant package (docs/architecture.md), and a
-controller on the real arm must carry its own model anyway. These satisfy
-:class:`controller.ArmModel`. They are a second, independent implementation of the same robots as ``exo_plant_sim.arm.models``: here the
-inertia matrix is written as a basis ``M(q) = sum_k theta_k M_k(q)`` and the Christoffel symbols
-come from a central difference of that basis, while the plant differentiates analytically; the
-bringup tests check that both give the same regressor.
+The controller package may not import the plant package (docs/architecture.md), and a controller
+on the real arm must carry its own model anyway. These satisfy :class:`controller.ArmModel`.
+They are a second, independent implementation of the same robots as
+``exo_plant_sim.arm.models``: here the inertia matrix is written as a basis ``M(q) = sum_k
+theta_k M_k(q)`` and the Christoffel symbols come from a central difference of that basis, while
+the plant differentiates analytically; the bringup tests check that both give the same
+regressor.
 
 Parameter vectors (same order as the plant's, so theta from one fits the other):
 - :class:`NominalPlanarArm`, h = 3: ``M11 = th1 + 2 th2 c2, M12 = th3 + th2 c2, M22 = th3``
