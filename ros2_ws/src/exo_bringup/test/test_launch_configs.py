@@ -6,9 +6,10 @@ There is no launch / launch_ros wheel, so each node of
 ``Node`` action does: ``<install>/lib/<pkg>/<exe> --ros-args -r __node:=<name>`` and one
 ``--params-file`` per ``parameters`` entry, in order, a dict entry first written to a temporary
 YAML ``{/**: {ros__parameters: {...}}}``. All nodes of a configuration start at once, in real
-time; an observer subscribes to the loop topics. Pass: every process is alive after at least
-5 s, sensors, setpoints and commands flowed and the commands answer the sensor ticks (the loop
-is closed), and each process exits 0 on SIGINT. The wrapping of the specs into launch_ros actions
+time; an observer subscribes to the loop topics. Pass: sensors, setpoints and commands flow and the
+commands answer the sensor ticks (the loop is closed), the drive (up disarmed) arms through its
+service once commands flow and then accepts them, every process is alive after at least 5 s,
+and each exits 0 on SIGINT. The wrapping of the specs into launch_ros actions
 (launch_actions) is checked on stand-ins of the launch API.
 """
 
@@ -115,9 +116,30 @@ def _stop(procs: dict[str, subprocess.Popen]) -> dict[str, tuple[int, str]]:
     return out
 
 
+def _arm(node: Any, executor: Any, prefix: str, drive: str, attempts: int = 5) -> tuple[bool, Any]:
+    """Arm the drive under ``prefix`` (reset and retry if it refuses) and return (whether an
+    arm request was granted, its DriveState a moment later).
+
+    A drive that was armed may already have made a protective stop again (a starved loop on a
+    loaded machine trips its freshness limit): that is the safety layer working, so the caller
+    checks that it was armed and used commands, not that it still is.
+    """
+    from exo_safety.drive_client import arm_drive, drive_states, reset_drive
+    granted, state = False, None
+    for _ in range(attempts):
+        ok, _ = arm_drive(node, executor, prefix, timeout_s=10.0)
+        granted = granted or ok
+        state = drive_states(node, executor, prefix, wait_s=1.0).get(drive)
+        if granted and state is not None and state.accepted_commands > 0:
+            break
+        reset_drive(node, executor, prefix, timeout_s=10.0)
+    assert state is not None, f'no DriveState from {drive} on {prefix}/drive/state'
+    return granted, state
+
+
 @pytest.mark.parametrize('configuration', sorted(CASES))
 def test_configuration_launches_and_closes_the_loop(configuration, rclpy_context, make_node,
-                                                     spin_until, tmp_path) -> None:
+                                                     executor, spin_until, tmp_path) -> None:
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -164,6 +186,9 @@ def test_configuration_launches_and_closes_the_loop(configuration, rclpy_context
                                f'{len(answered())} answered ticks')
         if hilo:  # the optimizer applied its first condition through torque_profile's parameters
             assert seen['/metabolic/optimizer_status'], counts
+        granted, state = _arm(observer, executor, '/arm' if configuration == 'arm' else '/exo',
+                              specs[0].name)
+        assert granted and state.accepted_commands > 0, (state.state, state.reason)
     finally:
         results = _stop(procs)
     wall_s = time.monotonic() - t0
