@@ -336,7 +336,21 @@ class _Salvage:
                     shutil.copyfile(p, copy.with_name(p.name))
                 self._sqlite_rows(copy, f'file:{copy}', path)
             return
-        self._sqlite_rows(path, f'file:{path}?mode=ro', path)
+        try:
+            self._sqlite_rows(path, f'file:{path}?mode=ro', path)
+        except _Malformed:
+            # a truncated file: its header promises pages that are gone; a copy with the page
+            # count of what is there reads every page that survived
+            with tempfile.TemporaryDirectory(prefix='exo-bag-') as tmp:
+                copy = pathlib.Path(tmp) / path.name
+                if not _sqlite_fixed_copy(path, copy):
+                    raise BagError(f'{path}: not a rosbag2 sqlite3 database') from None
+                self.drop('truncated or damaged sqlite file: read from a copy with its page count '
+                          'set to the pages present')
+                try:
+                    self._sqlite_rows(copy, f'file:{copy}', path)
+                except _Malformed as exc:
+                    raise BagError(f'{path}: not a rosbag2 sqlite3 database ({exc})') from None
 
     def _sqlite_rows(self, path: pathlib.Path, uri: str, shown: pathlib.Path) -> None:
         try:
@@ -347,7 +361,7 @@ class _Salvage:
             try:
                 topics = conn.execute('SELECT id, name, type FROM topics').fetchall()
             except sqlite3.Error as exc:
-                raise BagError(f'{shown}: not a rosbag2 sqlite3 database ({exc})') from None
+                raise _Malformed(str(exc)) from None
             try:
                 defs = conn.execute('SELECT topic_type, encoding, encoded_message_definition '
                                     'FROM message_definitions').fetchall()
@@ -369,14 +383,19 @@ class _Salvage:
                     ours = len(self.connections) + 1
                     self.connections[ours] = key
                 ids[tid] = ours
-            last = -(2**63)
-            while True:  # in id pages, so a damaged page loses only what follows it
+            last, failures = -(2**63), 0
+            while True:  # in id ranges: a damaged page loses the rows it held, not the rest
                 try:
                     rows = conn.execute('SELECT id, topic_id, timestamp, data FROM messages '
-                                        'WHERE id > ? ORDER BY id LIMIT 5000', (last,)).fetchall()
+                                        'WHERE id > ? ORDER BY id LIMIT 200', (last,)).fetchall()
                 except sqlite3.Error as exc:
-                    self.drop(f'damaged sqlite pages after message id {last} ({exc})')
-                    return
+                    failures += 1
+                    self.drop(f'damaged sqlite pages ({exc})')
+                    if failures > 200 or last < 0:
+                        return
+                    last += 200  # skip past the damaged range
+                    continue
+                failures = 0
                 if not rows:
                     return
                 for mid, tid, stamp, blob in rows:
@@ -389,6 +408,28 @@ class _Salvage:
                     self.entries.append((stamp, ids[tid], blob))
         finally:
             conn.close()
+
+
+class _Malformed(Exception):
+    """sqlite could not read the bag's schema (truncated or damaged file)."""
+
+
+def _sqlite_fixed_copy(path: pathlib.Path, copy: pathlib.Path) -> bool:
+    """Copy a sqlite file cut to whole pages, with the header's page count set to them."""
+    data = bytearray(path.read_bytes())
+    if len(data) < 100 or not data.startswith(b'SQLite format 3\x00'):
+        return False
+    page = int.from_bytes(data[16:18], 'big')
+    page = 65536 if page == 1 else page
+    if page < 512 or page & (page - 1):
+        return False
+    pages = len(data) // page
+    if pages < 1:
+        return False
+    del data[pages * page:]
+    data[28:32] = pages.to_bytes(4, 'big')
+    copy.write_bytes(bytes(data))
+    return True
 
 
 def _bag_typestore(definitions: dict[str, tuple[str, str]], report: BagReport) -> Any:
