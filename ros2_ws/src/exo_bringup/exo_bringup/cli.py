@@ -29,6 +29,11 @@ def _replay(argv: list[str]) -> int:
     return replay.main(argv)
 
 
+def _faults(argv: list[str]) -> int:
+    from exo_bringup import faults
+    return faults.main(argv)
+
+
 def _profile(argv: list[str]) -> int:
     from exo_high_level import cli
     return cli.main(argv)
@@ -84,6 +89,7 @@ SUBCOMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
     'sim': (_sim, 'closed loop offline (pure cores) or through the ROS graph (--graph)'),
     'analyze': (_analyze, 'stride metrics and figure from a recorded bag'),
     'replay': (_replay, 'republish a recorded bag on its topics'),
+    'faults': (_faults, 'fault campaign on the real-time graph (issue 13): limits, reactions'),
     'plant': (_plant, 'plant tools: passive-walk calibration (motor fixed, thesis ch. 5.2.5)'),
     'profile': (_profile, 'evaluate / plot the high-level torque generators'),
     'metabolic': (_metabolic, 'metabolic estimate from a breath file (Brockway + inversion)'),
