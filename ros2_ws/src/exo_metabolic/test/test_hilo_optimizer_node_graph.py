@@ -54,13 +54,13 @@ def test_graph_in_sim_time(make_node, spin_until, tmp_path):
     nodes = [target, resp, est, opt]
     io = make_node(Node, 'graph_io', namespace=ns)
     clock = io.create_publisher(Clock, '/clock', 10)
-    sensors = io.create_publisher(AnkleSensors, '/exo/sensors', SENSOR_QOS)
+    sensors = io.create_publisher(AnkleSensors, 'exo/sensors', SENSOR_QOS)
     desired = []
-    io.create_subscription(TorqueSetpoint, '/exo/torque_setpoint',
+    io.create_subscription(TorqueSetpoint, 'exo/torque_setpoint',
                            lambda m: desired.append(m.desired_torque_nm), SENSOR_QOS)
     assert spin_until(lambda: clock.get_subscription_count() >= len(nodes)
                       and sensors.get_subscription_count() >= 2
-                      and io.count_publishers('/exo/torque_setpoint') >= 1)
+                      and io.count_publishers(f'{ns}/exo/torque_setpoint') >= 1)
 
     t_ns, tick, checks = 1_000_000_000, 0, []
     n_records = 0

@@ -43,12 +43,16 @@ class Walker:
     def __init__(self, make_node, spin_until, nodes):
         self.io = make_node(Node, 'resp_test_io', namespace=f'/resp{next(_ns)}')
         self.clock = self.io.create_publisher(Clock, '/clock', 10)
-        self.sensors = self.io.create_publisher(AnkleSensors, '/exo/sensors', SENSOR_QOS)
-        self.setpoint = self.io.create_publisher(TorqueSetpoint, '/exo/torque_setpoint',
-                                                 SENSOR_QOS)
+        # the nodes' ankle topics are relative: publish into each node's namespace
+        spaces = [n.get_namespace().rstrip('/') for n in nodes]
+        self.sensor_pubs = [self.io.create_publisher(AnkleSensors, f'{ns}/exo/sensors',
+                                                     SENSOR_QOS) for ns in spaces]
+        self.setpoint_pubs = [self.io.create_publisher(TorqueSetpoint,
+                                                       f'{ns}/exo/torque_setpoint', SENSOR_QOS)
+                              for ns in spaces]
         self.spin_until, self.nodes = spin_until, nodes
         self.tick, self.stride_index, self.t_ns = 0, 0, 1_000_000_000
-        assert spin_until(lambda: self.sensors.get_subscription_count() >= len(nodes)
+        assert spin_until(lambda: all(p.get_subscription_count() >= 1 for p in self.sensor_pubs)
                           and self.clock.get_subscription_count() >= len(nodes))
         self.set_clock()
 
@@ -62,11 +66,13 @@ class Walker:
         self.set_clock()
         self.tick += 1
         counts = [n.samples + n.setpoints for n in self.nodes]
-        self.sensors.publish(AnkleSensors(tick=self.tick, torque_nm=float(torque_nm),
-                                          heel_contact=bool(heel)))
+        for pub in self.sensor_pubs:
+            pub.publish(AnkleSensors(tick=self.tick, torque_nm=float(torque_nm),
+                                     heel_contact=bool(heel)))
         if new_stride:
             self.stride_index += 1
-        self.setpoint.publish(TorqueSetpoint(tick=self.tick, stride_index=self.stride_index))
+        for pub in self.setpoint_pubs:
+            pub.publish(TorqueSetpoint(tick=self.tick, stride_index=self.stride_index))
         want = [c + (2 if n.stride_source == 'setpoint' else 1)
                 for c, n in zip(counts, self.nodes)]
         assert self.spin_until(lambda: all(n.samples + n.setpoints >= w

@@ -52,7 +52,7 @@ class PlantNode(FaultLatch, Node):
     """See the module docstring."""
 
     device_kind = 'ankle'
-    safety_prefix = '/exo'
+    safety_prefix = 'exo'
     #: the parameter naming how many sample subscribers lockstep autostart waits for
     min_subscribers_param = 'min_sensor_subscribers'
 

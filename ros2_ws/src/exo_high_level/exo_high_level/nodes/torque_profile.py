@@ -102,17 +102,17 @@ class TorqueProfileNode(Node):
             self.core = JointTorqueProfile(gait, self._build(gid, {}), max_torque)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._setpoint_pub = self.create_publisher(TorqueSetpoint, '/exo/torque_setpoint',
+        self._setpoint_pub = self.create_publisher(TorqueSetpoint, 'exo/torque_setpoint',
                                                    STREAM_QOS)
-        self._phase_pub = self.create_publisher(GaitPhaseMsg, '/exo/gait_phase', STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/high_level/faults', EVENT_QOS)
+        self._phase_pub = self.create_publisher(GaitPhaseMsg, 'exo/gait_phase', STREAM_QOS)
+        self._fault_pub = self.create_publisher(FaultStatus, 'exo/high_level/faults', EVENT_QOS)
         if self.kind == 'ankle':
-            self.create_subscription(AnkleSensors, '/exo/sensors', self._on_sensors, CONTROL_QOS)
+            self.create_subscription(AnkleSensors, 'exo/sensors', self._on_sensors, CONTROL_QOS)
         elif self.kind == 'knee_ankle':
-            self.create_subscription(KneeAnkleSensors, '/exo/knee_ankle_sensors',
+            self.create_subscription(KneeAnkleSensors, 'exo/knee_ankle_sensors',
                                      self._on_knee_ankle, CONTROL_QOS)
         else:
-            self.create_subscription(HipSensors, '/exo/hip_sensors', self._on_hip, CONTROL_QOS)
+            self.create_subscription(HipSensors, 'exo/hip_sensors', self._on_hip, CONTROL_QOS)
         self._last_tick: int | None = None
         self.samples = 0
 

@@ -133,12 +133,12 @@ class ArmControllerNode(FaultLatch, Node):
         self.core = RegionController(NOMINAL_MODELS[arm](), trajectory, self._params({}))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._cmd_pub = self.create_publisher(ArmCommand, '/arm/command', STREAM_QOS)
-        self._state_pub = self.create_publisher(ArmState, '/arm/controller_state', STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/arm/controller/faults', 10)
-        self.create_subscription(ArmState, '/arm/state', self._on_state, CONTROL_QOS)
-        self.create_subscription(HumanForce, '/arm/human_force', self._on_force, CONTROL_QOS)
-        self.create_service(Trigger, '/arm/controller/reset', self._on_reset)
+        self._cmd_pub = self.create_publisher(ArmCommand, 'arm/command', STREAM_QOS)
+        self._state_pub = self.create_publisher(ArmState, 'arm/controller_state', STREAM_QOS)
+        self._fault_pub = self.create_publisher(FaultStatus, 'arm/controller/faults', 10)
+        self.create_subscription(ArmState, 'arm/state', self._on_state, CONTROL_QOS)
+        self.create_subscription(HumanForce, 'arm/human_force', self._on_force, CONTROL_QOS)
+        self.create_service(Trigger, 'arm/controller/reset', self._on_reset)
 
         self._states: dict[int, ArmState] = {}
         self._forces: dict[int, HumanForce] = {}

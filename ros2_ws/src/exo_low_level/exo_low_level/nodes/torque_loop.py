@@ -125,16 +125,16 @@ class TorqueLoopNode(FaultLatch, Node):
         self.core = TorqueLoop(self._loop_params({}), self._build(cid, {}))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._cmd_pub = self.create_publisher(MotorCommand, '/exo/motor_command', STREAM_QOS)
-        self._stride_pub = self.create_publisher(StrideSummary, '/exo/stride_summary',
+        self._cmd_pub = self.create_publisher(MotorCommand, 'exo/motor_command', STREAM_QOS)
+        self._stride_pub = self.create_publisher(StrideSummary, 'exo/stride_summary',
                                                  STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/low_level/faults', EVENT_QOS)
-        self.create_subscription(AnkleSensors, '/exo/sensors', self._on_sensors, CONTROL_QOS)
-        self.create_subscription(TorqueSetpoint, '/exo/torque_setpoint', self._on_setpoint,
+        self._fault_pub = self.create_publisher(FaultStatus, 'exo/low_level/faults', EVENT_QOS)
+        self.create_subscription(AnkleSensors, 'exo/sensors', self._on_sensors, CONTROL_QOS)
+        self.create_subscription(TorqueSetpoint, 'exo/torque_setpoint', self._on_setpoint,
                                  CONTROL_QOS)
-        self.create_service(Trigger, '/exo/low_level/estop', self._on_estop)
-        self.create_service(Trigger, '/exo/low_level/reset', self._on_reset)
-        self._estop_pub = self.create_publisher(String, '/exo/estop', EVENT_QOS)
+        self.create_service(Trigger, 'exo/low_level/estop', self._on_estop)
+        self.create_service(Trigger, 'exo/low_level/reset', self._on_reset)
+        self._estop_pub = self.create_publisher(String, 'exo/estop', EVENT_QOS)
 
         self._sensors: dict[int, AnkleSensors] = {}
         self._setpoints: dict[int, TorqueSetpoint] = {}

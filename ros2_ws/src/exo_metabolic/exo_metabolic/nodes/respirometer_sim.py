@@ -128,9 +128,9 @@ class RespirometerSimNode(Node):
 
         self._breath_pub = self.create_publisher(BreathSample, '/metabolic/breath', BREATH_QOS)
         self._truth_pub = self.create_publisher(String, '/metabolic/sim_truth', TRUTH_QOS)
-        self.create_subscription(AnkleSensors, '/exo/sensors', self._on_sensors, SENSOR_QOS)
+        self.create_subscription(AnkleSensors, 'exo/sensors', self._on_sensors, SENSOR_QOS)
         if self.stride_source == 'setpoint':
-            self.create_subscription(TorqueSetpoint, '/exo/torque_setpoint', self._on_setpoint,
+            self.create_subscription(TorqueSetpoint, 'exo/torque_setpoint', self._on_setpoint,
                                      SENSOR_QOS)
         self.create_timer(1.0 / self.get_parameter('poll_hz').value, self._on_poll)
         self.create_timer(1.0 / self.get_parameter('truth_hz').value, self._publish_truth)

@@ -90,7 +90,7 @@ class AnklePlantNode(PlantNode):
     """See the module docstring."""
 
     device_kind = 'ankle'
-    safety_prefix = '/exo'
+    safety_prefix = 'exo'
     min_subscribers_param = 'min_sensor_subscribers'
 
     def __init__(self, device: AnkleDevice | None = None, **kwargs: object) -> None:
@@ -138,12 +138,12 @@ class AnklePlantNode(PlantNode):
                                       np.random.default_rng(self.seed))
         self.device = device
 
-        self._sensor_pub = self.create_publisher(AnkleSensors, '/exo/sensors', STREAM_QOS)
-        self._truth_pub = (self.create_publisher(PlantGroundTruth, '/exo/ground_truth',
+        self._sensor_pub = self.create_publisher(AnkleSensors, 'exo/sensors', STREAM_QOS)
+        self._truth_pub = (self.create_publisher(PlantGroundTruth, 'exo/ground_truth',
                                                  STREAM_QOS)
                            if self.publish_ground_truth else None)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', EVENT_QOS)
-        self.create_subscription(MotorCommand, '/exo/motor_command', self._on_command, CONTROL_QOS)
+        self._fault_pub = self.create_publisher(FaultStatus, 'exo/plant/faults', EVENT_QOS)
+        self.create_subscription(MotorCommand, 'exo/motor_command', self._on_command, CONTROL_QOS)
         self.sample: SensorSample = self.device.start()
         self.rejected_commands = 0
         self._start_stepping(self._sensor_pub)

@@ -74,7 +74,7 @@ class ArmPlantNode(PlantNode):
     """See the module docstring."""
 
     device_kind = 'arm'
-    safety_prefix = '/arm'
+    safety_prefix = 'arm'
     min_subscribers_param = 'min_state_subscribers'
 
     def __init__(self, **kwargs: object) -> None:
@@ -110,10 +110,10 @@ class ArmPlantNode(PlantNode):
         self.human = self._make_human(gp('human').value, list(gp('human_force_n').value),
                                       model.n_task, rng)
 
-        self._state_pub = self.create_publisher(ArmState, '/arm/state', STREAM_QOS)
-        self._force_pub = self.create_publisher(HumanForce, '/arm/human_force', STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/arm/plant/faults', EVENT_QOS)
-        self.create_subscription(ArmCommand, '/arm/command', self._on_command, CONTROL_QOS)
+        self._state_pub = self.create_publisher(ArmState, 'arm/state', STREAM_QOS)
+        self._force_pub = self.create_publisher(HumanForce, 'arm/human_force', STREAM_QOS)
+        self._fault_pub = self.create_publisher(FaultStatus, 'arm/plant/faults', EVENT_QOS)
+        self.create_subscription(ArmCommand, 'arm/command', self._on_command, CONTROL_QOS)
 
         self.tick = 0
         self.rejected_commands = 0

@@ -113,7 +113,7 @@ class CanopenDriveNode(PlantNode):
     """See the module docstring. ``device`` replaces the CANopen driver (tests)."""
 
     device_kind = 'ankle'
-    safety_prefix = '/exo'
+    safety_prefix = 'exo'
 
     def __init__(self, device: AnkleDevice | None = None, **kwargs: object) -> None:
         super().__init__('canopen_drive', **kwargs)
@@ -133,9 +133,9 @@ class CanopenDriveNode(PlantNode):
             device = CanopenAnkleDrive(params)
         self.device = device
 
-        self._sensor_pub = self.create_publisher(AnkleSensors, '/exo/sensors', STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/plant/faults', EVENT_QOS)
-        self.create_subscription(MotorCommand, '/exo/motor_command', self._on_command, CONTROL_QOS)
+        self._sensor_pub = self.create_publisher(AnkleSensors, 'exo/sensors', STREAM_QOS)
+        self._fault_pub = self.create_publisher(FaultStatus, 'exo/plant/faults', EVENT_QOS)
+        self.create_subscription(MotorCommand, 'exo/motor_command', self._on_command, CONTROL_QOS)
         self.create_service(Trigger, '~/reset_faults', self._on_reset)
 
         try:

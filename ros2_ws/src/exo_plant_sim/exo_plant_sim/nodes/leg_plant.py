@@ -54,7 +54,7 @@ class _LegPlantNode(PlantNode):
     sensor_topic = ''
     n_joints = 1
     device_kind = 'leg'
-    safety_prefix = '/exo'
+    safety_prefix = 'exo'
     min_subscribers_param = 'min_sensor_subscribers'
 
     def __init__(self, name: str, **kwargs: Any) -> None:
@@ -76,8 +76,8 @@ class _LegPlantNode(PlantNode):
 
         self._sensor_pub = self.create_publisher(self._sensor_type(), self.sensor_topic,
                                                  STREAM_QOS)
-        self._fault_pub = self.create_publisher(FaultStatus, '/exo/leg/faults', EVENT_QOS)
-        self.create_subscription(TorqueSetpoint, '/exo/torque_setpoint', self._on_setpoint,
+        self._fault_pub = self.create_publisher(FaultStatus, 'exo/leg/faults', EVENT_QOS)
+        self.create_subscription(TorqueSetpoint, 'exo/torque_setpoint', self._on_setpoint,
                                  CONTROL_QOS)
         self.sample = self.rig.start()
         self._start_stepping(self._sensor_pub)
@@ -166,7 +166,7 @@ class KneeAnkleLegNode(_LegPlantNode):
     """See the module docstring."""
 
     params_cls = KneeAnkleRigParams
-    sensor_topic = '/exo/knee_ankle_sensors'
+    sensor_topic = 'exo/knee_ankle_sensors'
     n_joints = 2
 
     def __init__(self, **kwargs: Any) -> None:
@@ -207,7 +207,7 @@ class HipLegNode(_LegPlantNode):
     """See the module docstring."""
 
     params_cls = HipRigParams
-    sensor_topic = '/exo/hip_sensors'
+    sensor_topic = 'exo/hip_sensors'
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('hip_leg', **kwargs)
