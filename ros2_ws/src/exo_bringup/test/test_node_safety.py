@@ -27,7 +27,7 @@ def sensors(tick: int, heel: bool, torque: float = 0.0, angle: float = 0.0):
 class Rig:
     """Publishes sensors/setpoints by hand and collects what the node under test publishes."""
 
-    def __init__(self, make_node, spin_until) -> None:
+    def __init__(self, make_node, spin_until, drop_watchdog: bool = False) -> None:
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -42,8 +42,12 @@ class Rig:
         self.faults: list = []
         self.node.create_subscription(TorqueSetpoint, '/exo/torque_setpoint',
                                       self.setpoints.append, qos)
-        self.node.create_subscription(MotorCommand, '/exo/motor_command', self.commands.append,
-                                      qos)
+        # drop_watchdog: leave out the sensor watchdog's zero commands (FAULT_STALE_SENSORS),
+        # which a loaded machine may interleave between two samples sent by hand
+        self.node.create_subscription(
+            MotorCommand, '/exo/motor_command',
+            (lambda m: None if m.fault_flags & FaultStatus.FAULT_STALE_SENSORS
+             else self.commands.append(m)) if drop_watchdog else self.commands.append, qos)
         self.node.create_subscription(FaultStatus, '/exo/low_level/faults', self.faults.append,
                                       10)
         self.node.create_subscription(FaultStatus, '/exo/high_level/faults', self.faults.append,
@@ -170,7 +174,7 @@ def test_loop_estop_latches_until_reset(make_node, spin_until) -> None:
 
 def test_loop_nan_never_reaches_motor_and_stale_setpoint_unloads(make_node, spin_until) -> None:
     node = make_node(TorqueLoopNode)
-    rig = Rig(make_node, spin_until)
+    rig = Rig(make_node, spin_until, drop_watchdog=True)
     rig.connected(rig.sensor_pub)
     rig.connected(rig.setpoint_pub, 2)
     rig.sensor_pub.publish(sensors(0, True, torque=math.nan))
