@@ -31,19 +31,25 @@ EVENT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
-             errors: tuple[type[BaseException], ...] = ()) -> int:
+             errors: tuple[type[BaseException], ...] = (), error_code: int = 1) -> int:
     """The main of a node process: init, build the node, spin until SIGINT / SIGTERM, stop.
 
     rclpy's own signal handlers are off (:mod:`exo_safety.signals` records the request instead),
     so a signal at any instant (imports, init, construction, spin, shutdown) ends the process
-    through the same path: ``node.shutdown()`` (a motor node disables its motor there), destroy,
-    ``rclpy.try_shutdown()``, exit code 0. An exception of a type in ``errors`` raised while the
-    node starts is printed as one line and gives exit code 1.
+    through the same path: ``node.shutdown()`` (or ``close()``; a motor node disables its motor
+    there), destroy, ``rclpy.try_shutdown()``, exit code 0. An exception of a type in ``errors``
+    raised while the node starts or runs is printed as one line and gives ``error_code``;
+    malformed ``--ros-args`` are one line and exit code 2.
     """
+    name = sys.argv[0].rsplit('/', 1)[-1] if sys.argv and sys.argv[0] else 'node'
     signals.install()
     if signals.stop_requested():
         return 0
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl's argument parser: one line, exit 2
+        print(f'{name}: {" ".join(str(exc).split())}', file=sys.stderr)
+        return 2
     node: Node | None = None
     executor: EventsExecutor | None = None
     code = 0
@@ -60,11 +66,12 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except errors as exc:
-        print(f'{sys.argv[0].rsplit("/", 1)[-1]}: {exc}', file=sys.stderr)
-        code = 1
+        if not signals.stop_requested():
+            print(f'{name}: {" ".join(str(exc).split())}', file=sys.stderr)
+            code = error_code
     finally:
         if node is not None:
-            shutdown = getattr(node, 'shutdown', None)
+            shutdown = getattr(node, 'shutdown', None) or getattr(node, 'close', None)
             try:
                 if shutdown is not None:
                     shutdown()

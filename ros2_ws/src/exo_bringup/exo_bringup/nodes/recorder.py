@@ -38,14 +38,11 @@ import json
 import os
 import pathlib
 import sqlite3
-import sys
 import threading
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -53,7 +50,7 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from ruamel.yaml import YAML
 
 from exo_bringup.bagio import ANKLE_TOPICS, typestore
-from exo_bringup.cliutil import EXIT_USAGE, one_line
+from exo_bringup.cliutil import EXIT_USAGE
 
 # depth 1000: one second of a 1 kHz topic can queue in the DDS reader while a flush runs
 RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -364,40 +361,11 @@ class RecorderNode(Node):
         self._writer.close()
 
 
-def main(args: list[str] | None = None) -> None:
-    from rclpy.experimental import EventsExecutor
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # noqa: BLE001 - malformed --ros-args: one line, exit 2
-        print(f'recorder: {one_line(exc)}', file=sys.stderr)
-        raise SystemExit(EXIT_USAGE) from None
-    node = None
-    refused = ''
-    try:
-        node = RecorderNode()
-        # The C++ event queue costs far less per message than the SingleThreadedExecutor's
-        # wait-set rebuild (the recorder takes every message of every topic). spin_once in a
-        # loop, not EventsExecutor.spin(): in rclpy 9 (Jazzy) the latter, in a standalone
-        # process, delivered no subscription callback and ignored SIGINT.
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:  # noqa: BLE001 - the boundary: one line, exit 2
-        if rclpy.ok():
-            # a refused configuration (existing output, unknown type, bad parameter value)
-            refused = f'recorder: {one_line(exc)}'
-        # else: the context was shut down (SIGINT) while the node was starting or spinning
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if refused:
-        print(refused, file=sys.stderr)
-        raise SystemExit(EXIT_USAGE)
+def main(args: list[str] | None = None) -> int:
+    """A refused configuration (existing output, unknown type, bad parameter value) is one line
+    and exit code 2; SIGINT / SIGTERM at any instant close the bag and exit 0."""
+    from exo_safety.runtime import run_node
+    return run_node(RecorderNode, args, errors=(Exception,), error_code=EXIT_USAGE)
 
 
 if __name__ == '__main__':
