@@ -42,6 +42,7 @@ from exo_bringup.nodes.recorder import RecorderNode
 from exo_high_level.nodes.torque_profile import TorqueProfileNode
 from exo_low_level.nodes.torque_loop import TorqueLoopNode
 from exo_plant_sim.nodes.ankle_plant import AnklePlantNode
+from exo_safety import signals
 from exo_safety.drive_client import arm_drive
 
 NODE_SECTIONS = ('ankle_plant', 'torque_profile', 'torque_loop', 'recorder')
@@ -233,7 +234,8 @@ class GraphRunner:
         last_stride = -1
         spin = self.executor.spin_once
         high_gait = self.high.core.gait
-        while high_gait.stride_index < strides:
+        # a console script (entry.py) turns SIGINT / SIGTERM into a stop request: end the run
+        while high_gait.stride_index < strides and not signals.stop_requested():
             spin(timeout_sec=0.1)
             if high_gait.stride_index != last_stride:
                 last_stride = high_gait.stride_index
