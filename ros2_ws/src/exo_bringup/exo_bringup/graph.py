@@ -44,6 +44,7 @@ from exo_low_level.nodes.torque_loop import TorqueLoopNode
 from exo_plant_sim.nodes.ankle_plant import AnklePlantNode
 from exo_safety import signals
 from exo_safety.drive_client import arm_drive
+from exo_safety.limits import flatten
 
 NODE_SECTIONS = ('ankle_plant', 'torque_profile', 'torque_loop', 'recorder')
 #: the top-level key of the graph runner's settings; ``/**`` (rcl's wildcard) applies to all nodes
@@ -58,18 +59,6 @@ EXECUTORS = {'events': EventsExecutor, 'single': SingleThreadedExecutor}
 
 class GraphError(RuntimeError):
     """The graph could not be brought up or did not make progress."""
-
-
-def flatten(params: dict[str, Any], prefix: str = '') -> dict[str, Any]:
-    """Nested ROS parameter dicts -> dotted names (``{time: {a: 1}}`` -> ``{'time.a': 1}``)."""
-    out: dict[str, Any] = {}
-    for key, value in params.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, dict):
-            out.update(flatten(value, name + '.'))
-        else:
-            out[name] = value
-    return out
 
 
 def _ros_parameters(path: pathlib.Path, key: str, body: Any) -> dict[str, Any]:

@@ -1,18 +1,9 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Console-script entry points of the nodes (``ros2 run exo_high_level NAME``).
-
-Importing this module installs the clean-stop handler (:mod:`exo_safety.signals`) before any
-heavy import, so SIGINT / SIGTERM at any instant ends the node through its shutdown path with
-exit code 0. Only console scripts import it; tests import the node modules directly.
-"""
-
-from __future__ import annotations
+"""Console-script entry points (``ros2 run exo_high_level NAME``): the clean-stop handler of
+:mod:`exo_safety.signals` is installed on import, before the node module is imported."""
 
 from exo_safety import signals
 
 signals.install()
 
-
-def torque_profile() -> int:
-    from exo_high_level.nodes.torque_profile import main
-    return int(main() or 0)
+torque_profile = signals.lazy_main('exo_high_level.nodes.torque_profile:main')

@@ -1,28 +1,11 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Console-script entry points of the nodes (``ros2 run exo_metabolic NAME``).
-
-Importing this module installs the clean-stop handler (:mod:`exo_safety.signals`) before any
-heavy import, so SIGINT / SIGTERM at any instant ends the node through its shutdown path with
-exit code 0. Only console scripts import it; tests import the node modules directly.
-"""
-
-from __future__ import annotations
+"""Console-script entry points (``ros2 run exo_metabolic NAME``): the clean-stop handler of
+:mod:`exo_safety.signals` is installed on import, before the node module is imported."""
 
 from exo_safety import signals
 
 signals.install()
 
-
-def metabolic_estimator() -> int:
-    from exo_metabolic.nodes.metabolic_estimator import main
-    return int(main() or 0)
-
-
-def hilo_optimizer() -> int:
-    from exo_metabolic.nodes.hilo_optimizer import main
-    return int(main() or 0)
-
-
-def respirometer_sim() -> int:
-    from exo_metabolic.nodes.respirometer_sim import main
-    return int(main() or 0)
+metabolic_estimator = signals.lazy_main('exo_metabolic.nodes.metabolic_estimator:main')
+hilo_optimizer = signals.lazy_main('exo_metabolic.nodes.hilo_optimizer:main')
+respirometer_sim = signals.lazy_main('exo_metabolic.nodes.respirometer_sim:main')

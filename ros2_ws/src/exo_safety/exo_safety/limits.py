@@ -83,12 +83,13 @@ class SafetyFileError(ValueError):
     """A safety file that cannot be used (the node must not start on it)."""
 
 
-def _flatten(params: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+def flatten(params: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Nested ROS parameter dicts -> dotted names (``{time: {a: 1}}`` -> ``{'time.a': 1}``)."""
     out: dict[str, Any] = {}
     for key, value in params.items():
         name = f'{prefix}{key}'
         if isinstance(value, dict):
-            out.update(_flatten(value, name + '.'))
+            out.update(flatten(value, name + '.'))
         else:
             out[name] = value
     return out
@@ -129,7 +130,7 @@ def load_safety_file(path: str | pathlib.Path, device: str) -> dict[str, Any]:
             or not isinstance(raw['/**'].get('ros__parameters'), dict)):
         raise SafetyFileError(f'{path}: a safety file holds exactly '
                               "'/**: {ros__parameters: {safety: {...}}}'")
-    values = _flatten(raw['/**']['ros__parameters'])
+    values = flatten(raw['/**']['ros__parameters'])
     defaults = DEVICES[device]
     unknown = sorted(set(values) - set(defaults))
     if unknown:
@@ -162,6 +163,13 @@ def ankle_guard_limits(v: dict[str, Any]) -> GuardLimits:
         command_names=('desired_motor_velocity_rad_s',),
         measurement_names=('ankle_angle_rad', 'ankle_velocity_rad_s', 'pulley_angle_rad',
                            'pulley_velocity_rad_s', 'motor_velocity_rad_s', 'torque_nm'))
+
+
+def ankle_measurements(sample: Any) -> tuple[float, ...]:
+    """The measurement vector of :func:`ankle_guard_limits` from an ankle sample (a plant's
+    SensorSample or an exo_msgs/AnkleSensors): the one place that fixes its order."""
+    return (sample.ankle_angle_rad, sample.ankle_velocity_rad_s, sample.pulley_angle_rad,
+            sample.pulley_velocity_rad_s, sample.motor_velocity_rad_s, sample.torque_nm)
 
 
 def joint_guard_limits(v: dict[str, Any], n_joints: int, with_force: bool = False,

@@ -15,8 +15,10 @@ their first statement); importing a node module in a test changes no signal hand
 
 from __future__ import annotations
 
+import importlib
 import signal
 import threading
+from collections.abc import Callable
 
 _requested = threading.Event()
 _signal_name = ''
@@ -54,3 +56,16 @@ def request_stop() -> None:
 
 def signal_name() -> str:
     return _signal_name
+
+
+def lazy_main(target: str) -> Callable[[], int]:
+    """A console-script entry point ``module:function`` imported only when called, so the
+    entry module (which calls :func:`install` first) stays light."""
+    module, _, function = target.partition(':')
+
+    def main() -> int:
+        return int(getattr(importlib.import_module(module), function)() or 0)
+
+    main.__name__ = function
+    main.__doc__ = f'Run {target}.'
+    return main

@@ -58,7 +58,7 @@ from exo_low_level.core.types import LowLevelSample, TorqueController
 from exo_msgs.msg import AnkleSensors, FaultStatus, MotorCommand, StrideSummary, TorqueSetpoint
 from exo_safety.drive import declare_safety_parameters
 from exo_safety.guard import DriveGuard
-from exo_safety.limits import ankle_guard_limits
+from exo_safety.limits import ankle_guard_limits, ankle_measurements
 from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, FaultLatch, run_node
 
 # (name, default, min, max, description) of the loop parameters
@@ -321,9 +321,7 @@ class TorqueLoopNode(FaultLatch, Node):
             setpoint = self._setpoints.get(self._latest_setpoint_tick)
             self.stale_count += 1
         self._last_commanded_tick = tick
-        values = (sensors.ankle_angle_rad, sensors.ankle_velocity_rad_s,
-                  sensors.pulley_angle_rad, sensors.pulley_velocity_rad_s,
-                  sensors.motor_velocity_rad_s, sensors.torque_nm)
+        values = ankle_measurements(sensors)
         # non-finite samples are the core's (rejected and counted as FAULT_NONFINITE_INPUT);
         # finite but physically impossible ones never reach the controller (its learned state
         # stays clean)

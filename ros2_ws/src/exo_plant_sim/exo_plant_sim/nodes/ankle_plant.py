@@ -48,7 +48,7 @@ from exo_plant_sim.core.human_gait import GaitParams
 from exo_plant_sim.core.interface import AnkleDevice, SensorSample
 from exo_plant_sim.core.simple_plant import SimpleAnklePlant, SimplePlantParams
 from exo_safety.guard import GuardLimits
-from exo_safety.limits import SafetyFileError, ankle_guard_limits
+from exo_safety.limits import SafetyFileError, ankle_guard_limits, ankle_measurements
 from exo_safety.plant_node import PlantNode
 from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, run_node
 
@@ -154,8 +154,7 @@ class AnklePlantNode(PlantNode):
     # -- PlantNode hooks -------------------------------------------------------------------------
     @staticmethod
     def _measurements(s: SensorSample) -> tuple[float, ...]:
-        return (s.ankle_angle_rad, s.ankle_velocity_rad_s, s.pulley_angle_rad,
-                s.pulley_velocity_rad_s, s.motor_velocity_rad_s, s.torque_nm)
+        return ankle_measurements(s)
 
     def _guard_measurements(self) -> tuple[float, ...]:
         return self._measurements(self.sample)

@@ -38,7 +38,7 @@ from exo_plant_sim.drivers.cia402 import DriveUnits
 from exo_plant_sim.drivers.io_node import IoScaling
 from exo_plant_sim.drivers.sim_slaves import DRIVE_EDS, IO_EDS, SimulatedRig
 from exo_safety.guard import GuardLimits
-from exo_safety.limits import ankle_guard_limits
+from exo_safety.limits import ankle_guard_limits, ankle_measurements
 from exo_safety.plant_node import PlantNode
 from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, run_node
 
@@ -195,8 +195,7 @@ class CanopenDriveNode(PlantNode):
 
     @staticmethod
     def _measurements(s: SensorSample) -> tuple[float, ...]:
-        return (s.ankle_angle_rad, s.ankle_velocity_rad_s, s.pulley_angle_rad,
-                s.pulley_velocity_rad_s, s.motor_velocity_rad_s, s.torque_nm)
+        return ankle_measurements(s)
 
     def _on_tick(self) -> None:
         if self.stopped:
