@@ -54,13 +54,17 @@ STILL_RAD_S = 1.0
 TIMEOUT_PERIODS = 10
 STATE_STOPPED = 2
 BUS_SILENT = 256  # exo_msgs/FaultStatus FAULT_BUS_SILENT
+#: loop faults that hold its commands at zero until /exo/low_level/reset (FAULT_ESTOP,
+#: FAULT_SENSOR_TICK_JUMP): after a reset the loop must command without them before arming
+LATCHING_LOOP_FAULTS = 64 | 32768
 
 
 #: the classes, in campaign order
 CLASSES = ('sensor_dropout', 'torque_spike', 'nan_inf', 'implausible_values', 'stale_setpoint',
            'tick_future', 'tick_jump', 'tick_restart', 'high_level_crash',
            'low_level_crash_restart', 'estop_crash_restart', 'cable_slack_heel_strike',
-           'runtime_limit_raise', 'replay_live', 'drive_fault_emcy', 'bus_silence')
+           'respirometer_stall', 'respirometer_garbage', 'runtime_limit_raise', 'replay_live',
+           'drive_fault_emcy', 'bus_silence')
 
 
 def log(text: str) -> None:
@@ -161,6 +165,19 @@ class Campaign:
                 FaultStatus, topic,
                 lambda m, s=source: self._event(s, m.fault_flags | m.latched_flags), EVENT_QOS)
         self.node.create_subscription(DriveState, '/exo/drive/state', self._on_state, STATE_QOS)
+        # the metabolic estimator (respirometer classes): its faults, its estimates (never NaN)
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        from exo_msgs.msg import BreathSample, MetabolicEstimate
+        self.node.create_subscription(
+            FaultStatus, '/metabolic/faults',
+            lambda m: self._event('metabolic', m.fault_flags | m.latched_flags), EVENT_QOS)
+        self.estimates = 0
+        self.node.create_subscription(MetabolicEstimate, '/metabolic/estimate',
+                                      self._on_estimate, 10)
+        self.breath_pub = self.node.create_publisher(
+            BreathSample, '/metabolic/breath',
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.node.create_subscription(MotorCommand, '/exo/motor_command', self._on_command,
                                       CONTROL_QOS)
 
@@ -182,9 +199,14 @@ class Campaign:
     def _on_command(self, msg: Any) -> None:
         self.commands += 1
         self.last_command_t = time.monotonic()
-        if msg.fault_flags == 0:
+        if not msg.fault_flags & LATCHING_LOOP_FAULTS:
             self.last_clean_command_t = self.last_command_t
         self._event('cmd', msg.fault_flags)
+
+    def _on_estimate(self, msg: Any) -> None:
+        self.estimates += 1
+        if not all(math.isfinite(v) for v in (msg.rate_w, msg.y0_w, msg.residual_w)):
+            self.beyond += 1  # a non-finite estimate would steer the optimizer
 
     def _on_raw(self, msg: Any) -> None:
         now = time.monotonic()
@@ -240,6 +262,17 @@ class Campaign:
         self.procs.start('torque_loop', [str(script('exo_low_level', 'torque_loop')),
                                          *self._ros_args(self._common())])
 
+    def start_estimator(self) -> None:
+        self.procs.start('metabolic_estimator', [
+            str(script('exo_metabolic', 'metabolic_estimator')), '--ros-args',
+            '-p', 'max_gap_s:=5.0', '-p', 'stall_timeout_s:=1.0'])
+
+    def breath(self, time_s: float, vo2: float = 300.0, vco2: float = 250.0) -> None:
+        from exo_msgs.msg import BreathSample
+        self.breath_pub.publish(BreathSample(time_s=time_s, breath_duration_s=1.0,
+                                             vo2_ml_min=vo2, vco2_ml_min=vco2,
+                                             ventilation_l_min=10.0, source='faults'))
+
     def start(self) -> None:
         log(f'starting the real-time graph at {self.rate_hz:g} Hz (domain {self.domain})')
         self.start_loop()
@@ -248,7 +281,7 @@ class Campaign:
         self.recover(first=True)
 
     def flowing(self, window_s: float = 0.2, clean: bool = False) -> bool:
-        """Samples and commands (without fault flags if ``clean``) arrive."""
+        """Samples and commands (``clean``: without a latching loop fault) arrive."""
         now = time.monotonic()
         last = self.last_clean_command_t if clean else self.last_command_t
         return (now - self.last_raw_t < window_s and now - last < window_s
@@ -490,6 +523,8 @@ def campaign(rate_hz: float, classes: list[str] | None = None,
         # written before the graph runs: this process must never stop relaying for long
         _write_live_bag(bag, 250.0)
     try:
+        if want('respirometer_stall') or want('respirometer_garbage'):
+            c.start_estimator()
         c.start()
         sensor_wd = 2 * 3 * period  # torque_loop: one watchdog period of 3 ticks, checked once
         def dropout() -> None:
@@ -599,6 +634,46 @@ def campaign(rate_hz: float, classes: list[str] | None = None,
         run('cable_slack_heel_strike', 'torque 0 for 0.1 s after a heel strike, then a 120 N m '
             'snap', slack, [('low', F.FAULT_TORQUE_LIMIT)], 0.0)
 
+        def stall() -> None:
+            for k in range(12):  # a normal breath series, then the respirometer stalls
+                c.breath(float(k))
+                c.spin(0.02)
+            c.spin(2.5)  # > stall_timeout_s (1 s): the estimator warns
+            c.t_inject = time.monotonic()
+            c.breath(40.0)  # it comes back 28 s later on its own clock: a gap > max_gap_s
+
+        def stall_check(res: ClassResult) -> None:
+            text = (c.workdir / 'metabolic_estimator.log').read_text(errors='replace')
+            warned = 'respirometer stalled' in text
+            res.raised = res.raised and warned
+            res.note = f'stall warning in the log: {warned}; {c.estimates} estimates, all finite'
+            c.spin(0.1)
+            from exo_safety.drive_client import call_trigger
+            call_trigger(c.node, c.executor, '/metabolic/reset', 5.0)
+        run('respirometer_stall', 'breaths stop for 2.5 s, then resume 28 s later (own clock)',
+            stall, [('metabolic', F.FAULT_DISCONTINUITY)], 0.0, check=stall_check)
+
+        def garbage() -> None:
+            t = 100.0
+            for k in range(10):
+                c.breath(t + k)
+                c.spin(0.02)
+            for args in ((t + 10, math.nan, 250.0), (t + 11, -300.0, 250.0),
+                         (t + 12, 1e9, 250.0), (t + 5, 300.0, 250.0),
+                         (math.inf, 300.0, 250.0)):
+                c.breath(*args)
+                c.spin(0.02)
+            c.t_inject = time.monotonic()
+            c.breath(t + 1e7)  # one far-future breath (a corrupted clock)
+
+        def garbage_check(res: ClassResult) -> None:
+            res.note = f'{c.estimates} estimates, all finite'
+            from exo_safety.drive_client import call_trigger
+            call_trigger(c.node, c.executor, '/metabolic/reset', 5.0)
+        run('respirometer_garbage', 'breaths with NaN, negative, absurd flows, time backwards, '
+            '+inf and far-future times', garbage, [('metabolic', F.FAULT_DISCONTINUITY)], 0.0,
+            check=garbage_check)
+
         def limit_raise() -> None:
             c.t_inject = time.monotonic()
             answers = (c._set_parameters('torque_loop', [
@@ -643,8 +718,15 @@ def campaign(rate_hz: float, classes: list[str] | None = None,
 
         def replay_refused(res: ClassResult) -> None:
             code, err, out = (replay_out + ['', '', ''])[:3]
-            res.raised = code == '2' and 'refused' in err
-            res.faults = [f'exit {code}: {err.splitlines()[-1][:90] if err else ""}']
+            refused = 'refused' in err
+            # the tool's fallback: it listens on while it publishes and stops at once when it
+            # sees an armed drive (its first check can miss one on a slow discovery)
+            stopped = 'replay stopped after' in err and 'armed' in err
+            res.raised = code == '2' and (refused or stopped)
+            res.faults = [('refused before publishing' if refused else
+                           'NOT refused at start, stopped when it saw the armed drive'
+                           if stopped else 'not refused'),
+                          f'exit {code}: {err.splitlines()[-1][:90] if err else ""}']
             if not res.raised:
                 res.note = f'stdout: {out[-200:]!r}'
             state = c.drive_state
