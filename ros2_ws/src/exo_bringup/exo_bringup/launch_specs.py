@@ -56,6 +56,9 @@ _LEG_TOPICS = ('/exo/torque_setpoint', '/exo/leg/faults:exo_msgs/msg/FaultStatus
                '/exo/high_level/faults', '/exo/drive/state:exo_msgs/msg/DriveState')
 
 
+#: canopen_drive with simulate:=true: heartbeat / TPDO silence limits for slaves simulated in
+#: the node's process (defaults 0.1 s / 20 ms are for a real bus)
+SIMULATED_BUS_TIMEOUTS = {'heartbeat_timeout_s': 0.5, 'pdo_timeout_s': 0.2}
 #: what the live view runs under: every node of the loop has precedence over it
 LIVE_VIEW_PREFIX = ('nice', '-n', '10')
 
@@ -223,8 +226,11 @@ def node_specs(configuration: str, **arguments: str) -> list[NodeSpec]:
     plant_pkg, plant_exe = conf.plant
     plant: dict[str, Any] = {'rate_hz': rate_hz}
     if plant_exe == 'canopen_drive':
-        plant.update(interface=args['interface'], channel=args['channel'],
-                     simulate=_flag('simulate', args['simulate']))
+        simulate = _flag('simulate', args['simulate'])
+        plant.update(interface=args['interface'], channel=args['channel'], simulate=simulate)
+        if simulate:  # the simulated slaves are threads of the node's own process (sharing its
+            # interpreter), not a bus: bus-silence limits of a real bus would trip on a busy PC
+            plant.update(SIMULATED_BUS_TIMEOUTS)
     else:
         plant['mode'] = 'realtime'
     specs = [spec(plant_pkg, plant_exe, plant)]

@@ -216,7 +216,11 @@ def test_node_specs_follow_the_launch_arguments(tmp_path) -> None:
     drive = {s.name: s for s in node_specs('ankle_drive', interface='virtual', channel='x',
                                            simulate='true')}['canopen_drive']
     assert drive.parameters[1] == {'rate_hz': 500.0, 'interface': 'virtual', 'channel': 'x',
-                                   'simulate': True}
+                                   'simulate': True, 'heartbeat_timeout_s': 0.5,
+                                   'pdo_timeout_s': 0.2}
+    real = {s.name: s for s in node_specs('ankle_drive', channel='can1')}['canopen_drive']
+    assert real.parameters[1] == {'rate_hz': 500.0, 'interface': 'socketcan', 'channel': 'can1',
+                                  'simulate': False}  # a real bus keeps the driver's limits
     assert drive.parameters[-1].endswith('config/safety_ankle.yaml')
     assert [s.name for s in node_specs('arm', bag='b')] == ['arm_plant', 'arm_controller',
                                                              'recorder']
