@@ -37,7 +37,8 @@ from typing import Any
 
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
-#: ankle, arm and leg topics the recorder writes in each configuration ('' = its ankle default)
+#: what the recorder writes in each configuration ('name' for its known ankle topics, else
+#: 'name:pkg/msg/Type')
 _ANKLE_EXTRA_TOPICS = ('/exo/drive/state:exo_msgs/msg/DriveState',)
 _HILO_TOPICS = ('/metabolic/breath:exo_msgs/msg/BreathSample',
                 '/metabolic/estimate:exo_msgs/msg/MetabolicEstimate',
@@ -96,7 +97,7 @@ class Configuration:
     files: tuple[str, ...]       # config/ files, passed to every node in order
     plant: tuple[str, str]       # (package, executable) of the drive-boundary node
     nodes: tuple[tuple[str, str], ...]  # the other (package, executable)s
-    topics: tuple[str, ...]      # recorder topics ('' entries skipped); () = recorder default
+    topics: tuple[str, ...]      # recorder topics; () = the recorder's default set
     arguments: tuple[str, ...]   # launch arguments beyond bag, rate and safety_file
 
 
