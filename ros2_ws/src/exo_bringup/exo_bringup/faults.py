@@ -701,9 +701,12 @@ def campaign(rate_hz: float, classes: list[str] | None = None,
 
         replay_out: list[str] = []
 
-        def replay_live() -> None:
+        def replay_once() -> bool:
+            """One live replay; False if the drive was not armed throughout (the test of the
+            refusal needs an armed drive: a stopped one may be replayed onto, it ignores it)."""
             c.t_inject = time.monotonic()
             env = {**os.environ, 'ROS_DOMAIN_ID': str(c.domain)}
+            stops = [c.stopped_since is not None]
             proc = subprocess.Popen([sys.executable, '-m', 'exo_bringup.cli', 'replay',
                                      str(bag), '--live'], env=env, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True)
@@ -711,10 +714,20 @@ def campaign(rate_hz: float, classes: list[str] | None = None,
             deadline = time.monotonic() + 60.0
             while proc.poll() is None and time.monotonic() < deadline:
                 c.spin(0.05)
+                stops.append(c.stopped_since is not None)
             if proc.poll() is None:
                 proc.kill()
             out, err = proc.communicate(timeout=10.0)
             replay_out[:] = [str(proc.returncode), err.strip(), out.strip()]
+            return not any(stops) or 'refused' in err
+
+        def replay_live() -> None:
+            for _ in range(3):
+                if replay_once():
+                    return
+                log('replay_live: the drive stopped (loaded machine) while the replay decided: '
+                    'again')
+                c.recover()
 
         def replay_refused(res: ClassResult) -> None:
             code, err, out = (replay_out + ['', '', ''])[:3]

@@ -20,13 +20,15 @@ pytestmark = pytest.mark.timeout(600)
 
 def test_campaign_at_100_hz(tmp_path: pathlib.Path) -> None:
     results = faults.campaign(100.0, workdir=tmp_path)
-    assert [r.name for r in results] == list(faults.CLASSES)
+    table = faults._table(100.0, results)  # the whole campaign in every failure message
+    print(table)
+    assert [r.name for r in results] == list(faults.CLASSES), table
     for r in results:
-        assert r.beyond_limits == 0, (r.name, r)
-        assert r.raised, (r.name, r)
+        assert r.beyond_limits == 0, (r.name, table)
+        assert r.raised, (r.name, r.note, table)
         if r.expected:  # the motor stream was observed throughout
-            assert r.samples > 0, (r.name, r)
-            assert r.reaction_ms is not None and r.reaction_ms >= 0.0
+            assert r.samples > 0, (r.name, table)
+            assert r.reaction_ms is not None and r.reaction_ms >= 0.0, (r.name, table)
 
 
 def test_bad_arguments_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
