@@ -38,14 +38,26 @@ def _fill(msg: object, seed: int) -> None:
             raise AssertionError(f'test does not know how to fill {name}: {kind}')
 
 
+#: float fields whose unit is the drive's, not the message's (no single suffix can name it)
+MIXED_UNITS = {
+    'DriveState.command_limits': 'per command channel of the drive: rad/s for the ankle '
+                                 'velocity drive, N m for the arm and leg torque drives',
+}
+
+
 def test_every_message_has_header_and_no_unitless_floats() -> None:
     import importlib
     mod = importlib.import_module('exo_msgs.msg')
     assert len(MSG_NAMES) >= 13
+    for exempt in MIXED_UNITS:  # an exemption names a field that exists
+        msg_name, field = exempt.split('.')
+        assert field in getattr(mod, msg_name).get_fields_and_field_types(), exempt
     for name in MSG_NAMES:
         fields = getattr(mod, name).get_fields_and_field_types()
         assert fields.get('header') == 'std_msgs/Header', name
         for field, kind in fields.items():
+            if f'{name}.{field}' in MIXED_UNITS:
+                continue
             if 'float' in kind or 'double' in kind:
                 units = ('_rad', '_nm', '_s', '_w', '_m', '_n', '_v', '_hz', '_min', '_kg',
                          'phase', 'value', 'candidate', 'best', '_size', '_w_per_kg')
