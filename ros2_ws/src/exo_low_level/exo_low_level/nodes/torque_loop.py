@@ -145,6 +145,7 @@ class TorqueLoopNode(FaultLatch, Node):
         self._stride_index: int | None = None
         self.metrics = StrideMetrics()
         self._diverged_seen = 0
+        self._stride_started = False
         # cached: read on every message (updated by _on_set_parameters)
         self._setpoint_timeout_ticks = self.get_parameter('setpoint_timeout_ticks').value
         self._sensor_timeout_ticks = self.get_parameter('sensor_timeout_ticks').value
@@ -351,6 +352,9 @@ class TorqueLoopNode(FaultLatch, Node):
             sample_index=setpoint.sample_index if setpoint is not None else 0)
         self._track_stride(sample, sensors, setpoint)
         out = self.core.step(self.dt_s, sample, setpoint_stale=stale)
+        if self._stride_started:
+            self._stride_started = False
+            self._check_divergence()
         if out.fault_flags:
             if out.fault_flags & FaultStatus.FAULT_NONFINITE_INPUT:
                 self.nonfinite_count += 1
@@ -378,15 +382,21 @@ class TorqueLoopNode(FaultLatch, Node):
         self._cmd_pub.publish(cmd)
         self.commands += 1
 
+    def _check_divergence(self) -> None:
+        """FAULT_LEARNING_DIVERGED in the tick whose stride update reset the learner."""
+        diverged = learning_diverged_count(self.core.controller)
+        if diverged > self._diverged_seen:
+            self._raise(FaultStatus.FAULT_LEARNING_DIVERGED,
+                        f'learned trajectory diverged (ripple growth): reset '
+                        f'({diverged} resets so far)')
+        self._diverged_seen = diverged
+
     def _track_stride(self, sample: LowLevelSample, sensors: AnkleSensors,
                       setpoint: TorqueSetpoint | None) -> None:
         if sample.stride_index != self._stride_index:
-            diverged = learning_diverged_count(self.core.controller)
-            if diverged > self._diverged_seen:
-                self._raise(FaultStatus.FAULT_LEARNING_DIVERGED,
-                            f'learned trajectory diverged (ripple growth): reset '
-                            f'({diverged} resets so far)')
-            self._diverged_seen = diverged
+            # the learner updates (and may reset a diverged trajectory) in the core's step of
+            # this very tick: _check_divergence runs right after it
+            self._stride_started = True
             # the first setpoint of a stride says whether the stride it closes is valid
             valid = setpoint is not None and not (
                 setpoint.flags & TorqueSetpoint.FLAG_STRIDE_DISCARDED)
