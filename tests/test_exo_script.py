@@ -53,11 +53,18 @@ def test_env_without_command_is_usage_error() -> None:
     assert run('env', '--').returncode == 2
 
 
-def test_python_subcommands_match_cli() -> None:
-    text = EXO.read_text()
-    listed = set(re.search(r'^PY_SUBCOMMANDS="([^"]*)"', text, re.M).group(1).split())
-    from exo_bringup.cli import SUBCOMMANDS
-    assert listed == set(SUBCOMMANDS)
+def test_help_lists_every_subcommand_from_the_one_list() -> None:
+    """The Python CLI's subparsers are the only list: ./exo --help shows all of them, the
+    entry script keeps no list of its own."""
+    from exo_bringup.cli import SHELL_SUBCOMMANDS, SUBCOMMANDS
+    res = run('--help')
+    assert res.returncode == 0, res.stderr
+    listed = set(re.findall(r'^    (\S+)', res.stdout, re.M))
+    assert listed == set(SUBCOMMANDS) | set(SHELL_SUBCOMMANDS)
+    assert 'PY_SUBCOMMANDS' not in EXO.read_text()
+    # and a Python subcommand is reached through the same entry (its own argparse help)
+    sim = run('sim', '--help')
+    assert sim.returncode == 0 and '--strides' in sim.stdout, sim.stderr
 
 
 def _fake_prefix(tmp_path: pathlib.Path, body: str) -> pathlib.Path:

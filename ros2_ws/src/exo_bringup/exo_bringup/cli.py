@@ -1,8 +1,16 @@
 # SPDX-License-Identifier: Apache-2.0
-"""The ``./exo`` subcommands that run Python: one entry, one exit code per subcommand."""
+"""The ``./exo`` command line: the one list of subcommands (argparse subparsers).
+
+``./exo`` bootstraps the workspace, runs ``build``, ``env`` and ``test`` itself and hands every
+other subcommand to :func:`main` here, so ``./exo --help`` lists everything. Each subcommand is
+a module's ``main(argv) -> int``; its own arguments are its own (``./exo sim --help``).
+"""
 
 from __future__ import annotations
 
+import argparse
+import os
+import subprocess
 import sys
 from collections.abc import Callable
 
@@ -84,12 +92,30 @@ def _experiment(argv: list[str]) -> int:
     return cli.main(argv)
 
 
+def _bench(argv: list[str]) -> int:
+    if argv[:1] == ['--pytest']:
+        root = os.environ.get('EXO_ROOT', os.getcwd())
+        return subprocess.call(
+            [sys.executable, '-m', 'pytest', '--benchmark-enable', '--benchmark-only',
+             '-o', 'python_files=bench_*.py', '--benchmark-columns=min,mean,max,rounds',
+             'ros2_ws/src', 'tests', *argv[1:]], cwd=root)
+    from exo_bringup import bench
+    return bench.main(argv)
+
+
+#: run by the ./exo script itself (they set up or replace the environment this CLI runs in)
+SHELL_SUBCOMMANDS: dict[str, str] = {
+    'test': 'lint (ruff), type-check (mypy, cores), the whole pytest suite [PYTEST ARGS...]',
+    'build': '(re)build the workspace (venv, colcon) and stop',
+    'env': 'env -- CMD [ARGS...]: run CMD in the workspace environment',
+}
+
 SUBCOMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
     'demo': (_demo, 'plant + H1 + PD* + recorder in lockstep: bag, summary.json, figure'),
     'sim': (_sim, 'closed loop offline (pure cores) or through the ROS graph (--graph)'),
     'analyze': (_analyze, 'stride metrics and figure from a recorded bag'),
     'replay': (_replay, 'republish a recorded bag on its topics'),
-    'faults': (_faults, 'fault campaign on the real-time graph (issue 13): limits, reactions'),
+    'faults': (_faults, 'fault campaign on the real-time graph: beyond-limit commands, reactions'),
     'plant': (_plant, 'plant tools: passive-walk calibration (motor fixed, thesis ch. 5.2.5)'),
     'profile': (_profile, 'evaluate / plot the high-level torque generators'),
     'metabolic': (_metabolic, 'metabolic estimate from a breath file (Brockway + inversion)'),
@@ -100,20 +126,41 @@ SUBCOMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
     'energy-shaping': (_energy_shaping, 'energy shaping torques along kinematics (seed 001)'),
     'leg': (_leg, 'knee-ankle (energy shaping) or hip (admittance) leg, offline or graph'),
     'hilo': (_hilo, 'human-in-the-loop optimization on the simulated subject'),
+    'bench': (_bench, 'offline / lockstep / real-time graph benchmarks (--pytest: bench_*.py)'),
 }
 
 
+def parser() -> argparse.ArgumentParser:
+    """``./exo SUBCOMMAND [ARGS...]``: every subcommand, with one line each."""
+    p = argparse.ArgumentParser(
+        prog='./exo', description='The workspace entry: the first call sets up .venv and '
+        'builds ros2_ws; later calls are a no-op when nothing changed.',
+        epilog='Each subcommand has its own --help (./exo sim --help).')
+    sub = p.add_subparsers(dest='subcommand', metavar='SUBCOMMAND')
+    for name, text in SHELL_SUBCOMMANDS.items():
+        sub.add_parser(name, help=text, add_help=False)
+    for name, (_, text) in SUBCOMMANDS.items():
+        sub.add_parser(name, help=text, add_help=False)
+    return p
+
+
 def usage() -> str:
-    lines = ['usage: ./exo SUBCOMMAND [ARGS...]', '']
-    lines += [f'  {name:<10} {text}' for name, (_, text) in SUBCOMMANDS.items()]
-    return '\n'.join(lines)
+    return parser().format_help()
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] not in SUBCOMMANDS:
-        what = f"unknown subcommand '{argv[0]}'" if argv else 'missing subcommand'
-        print(f'exo: {what}\n{usage()}', file=sys.stderr)
+    if not argv:
+        print(f'exo: missing subcommand\n{usage()}', file=sys.stderr)
+        return 2
+    if argv[0] in ('-h', '--help', 'help'):
+        print(usage())
+        return 0
+    if argv[0] in SHELL_SUBCOMMANDS:
+        print(f'exo: run it as ./exo {argv[0]} (the entry script handles it)', file=sys.stderr)
+        return 2
+    if argv[0] not in SUBCOMMANDS:
+        print(f"exo: unknown subcommand '{argv[0]}'\n{usage()}", file=sys.stderr)
         return 2
     func, _ = SUBCOMMANDS[argv[0]]
     # one convention for every subcommand (exo_safety.cli): a bad input that escaped the
