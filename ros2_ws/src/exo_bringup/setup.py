@@ -12,6 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
+        # the node executables (`ros2 run`), hand-written: see exo_safety.signals.run_script
+        ('lib/' + PACKAGE, ['scripts/recorder', 'scripts/graph', 'scripts/live_view']),
         ('share/' + PACKAGE + '/config', glob.glob('config/*.yaml')),
         ('share/' + PACKAGE + '/launch', glob.glob('launch/*.launch.py')),
         ('share/' + PACKAGE + '/layouts', glob.glob('layouts/*.json')),
@@ -24,11 +26,4 @@ setup(
                  'files, bag recorder/replay and analysis CLI.'),
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={
-        'console_scripts': [
-            'recorder = exo_bringup.entry:recorder',
-            'graph = exo_bringup.entry:graph',
-            'live_view = exo_bringup.entry:live_view',
-        ],
-    },
 )

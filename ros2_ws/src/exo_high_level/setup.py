@@ -11,6 +11,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
+        # the node executables (`ros2 run`), hand-written: see exo_safety.signals.run_script
+        ('lib/' + PACKAGE, ['scripts/torque_profile']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -20,9 +22,4 @@ setup(
                  'neuromuscular model, EMG, ...), gait phase.'),
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={
-        'console_scripts': [
-            'torque_profile = exo_high_level.entry:torque_profile'
-        ],
-    },
 )

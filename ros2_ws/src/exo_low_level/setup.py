@@ -11,6 +11,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
+        # the node executables (`ros2 run`), hand-written: see exo_safety.signals.run_script
+        ('lib/' + PACKAGE, ['scripts/torque_loop', 'scripts/arm_controller']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -20,10 +22,4 @@ setup(
                  'swing control, safety); arm interaction controller.'),
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={
-        'console_scripts': [
-            'torque_loop = exo_low_level.entry:torque_loop',
-            'arm_controller = exo_low_level.entry:arm_controller',
-        ],
-    },
 )

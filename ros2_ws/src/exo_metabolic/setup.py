@@ -11,6 +11,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
+        # the node executables (`ros2 run`), hand-written: see exo_safety.signals.run_script
+        ('lib/' + PACKAGE, ['scripts/metabolic_estimator', 'scripts/hilo_optimizer', 'scripts/respirometer_sim']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -20,11 +22,4 @@ setup(
                  'metabolic estimator, human-in-the-loop optimizer.'),
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={
-        'console_scripts': [
-            'metabolic_estimator = exo_metabolic.entry:metabolic_estimator',
-            'hilo_optimizer = exo_metabolic.entry:hilo_optimizer',
-            'respirometer_sim = exo_metabolic.entry:respirometer_sim',
-        ],
-    },
 )

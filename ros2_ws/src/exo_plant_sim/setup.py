@@ -12,6 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
+        # the node executables (`ros2 run`), hand-written: see exo_safety.signals.run_script
+        ('lib/' + PACKAGE, ['scripts/ankle_plant', 'scripts/canopen_drive', 'scripts/arm_plant', 'scripts/knee_ankle_leg', 'scripts/hip_leg']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -21,13 +23,4 @@ setup(
                  'and sensors; arm plant; real drive drivers.'),
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={
-        'console_scripts': [
-            'ankle_plant = exo_plant_sim.entry:ankle_plant',
-            'canopen_drive = exo_plant_sim.entry:canopen_drive',
-            'arm_plant = exo_plant_sim.entry:arm_plant',
-            'knee_ankle_leg = exo_plant_sim.entry:knee_ankle_leg',
-            'hip_leg = exo_plant_sim.entry:hip_leg',
-        ],
-    },
 )

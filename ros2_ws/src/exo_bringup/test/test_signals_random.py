@@ -5,12 +5,13 @@ a second signal during shutdown - on a machine loaded by a busy process. Every r
 with code 0 and no 'Traceback' / 'Fatal Python error' on stderr; a motor node disables its
 motor on the way out.
 
-The one window this cannot cover is measured here, not assumed: from the exec of the console
-script until its entry module (``<pkg>.entry``) has installed the handler, Python's own
-start-up and the generated script's ``importlib.metadata`` lookup run first. A signal there
-ends the process before any node exists (no motor was ever enabled); exo_safety/doc/hazards.md
-lists it as a residual risk. The random instants start after the window measured for each run
-(the handler is seen installed in ``/proc/<pid>/status``: SIGTERM caught).
+The node executables start as ``#!/usr/bin/env -S --block-signal=INT,TERM python3``: both
+signals are blocked from the exec of Python on, held pending through Python's start-up and the
+imports, and delivered to the clean-stop handler once it is installed
+(exo_safety.signals.run_script). The only unprotected window is the exec of ``env`` itself,
+before it blocks them; it is measured here (the signals seen blocked or caught in
+``/proc/<pid>/status``), and the random instants start right after it, so they fall into
+Python's start-up, the imports, rclpy init, construction, spin and shutdown.
 """
 
 from __future__ import annotations
@@ -51,16 +52,18 @@ def _env() -> dict[str, str]:
     return env
 
 
-def handler_installed(pid: int) -> bool:
-    """SIGTERM is caught: exo_safety.signals.install() ran (Python never catches it itself)."""
+def protected(pid: int) -> bool:
+    """SIGINT and SIGTERM blocked (env did it before exec'ing Python) or SIGTERM caught
+    (exo_safety.signals.install() ran; Python never catches it itself)."""
     try:
         text = pathlib.Path(f'/proc/{pid}/status').read_text()
     except OSError:
         return False
-    for line in text.splitlines():
-        if line.startswith('SigCgt:'):
-            return bool(int(line.split()[1], 16) & (1 << (signal.SIGTERM - 1)))
-    return False
+    both = (1 << (signal.SIGINT - 1)) | (1 << (signal.SIGTERM - 1))
+    masks = {line.split(':')[0]: int(line.split()[1], 16) for line in text.splitlines()
+             if line.startswith(('SigBlk:', 'SigCgt:'))}
+    return (masks.get('SigBlk', 0) & both) == both or bool(
+        masks.get('SigCgt', 0) & (1 << (signal.SIGTERM - 1)))
 
 
 def run_once(argv: list[str], delay_s: float, sig: int, second: float | None
@@ -72,7 +75,7 @@ def run_once(argv: list[str], delay_s: float, sig: int, second: float | None
                             text=True)
     try:
         deadline = t0 + 30.0
-        while not handler_installed(proc.pid):
+        while not protected(proc.pid):
             if proc.poll() is not None or time.monotonic() > deadline:
                 break
             time.sleep(0.0005)
@@ -92,8 +95,9 @@ def run_once(argv: list[str], delay_s: float, sig: int, second: float | None
 
 
 def plan(rng: random.Random) -> list[tuple[float, int, float | None]]:
-    """Instants after the handler: early (imports, init), mid (construction, first spins),
-    late (spinning), each with a random signal, some with a second one during shutdown."""
+    """Instants after the exec of env: early (Python start-up, imports, init), mid
+    (construction, first spins), late (spinning), each with a random signal, some with a
+    second one during shutdown."""
     out = []
     for i in range(INSTANTS_PER_NODE):
         span = (0.0, 0.3) if i < 3 else (0.3, 1.5) if i < 6 else (1.5, 3.0)

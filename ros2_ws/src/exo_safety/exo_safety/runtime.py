@@ -70,6 +70,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
             print(f'{name}: {" ".join(str(exc).split())}', file=sys.stderr)
             code = error_code
     finally:
+        if signals.installed():
+            signals.ignore_further()  # a second Ctrl-C must not cut the shutdown short
         if node is not None:
             shutdown = getattr(node, 'shutdown', None) or getattr(node, 'close', None)
             try:

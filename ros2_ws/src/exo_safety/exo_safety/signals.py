@@ -9,8 +9,8 @@ executor waits; a request that arrives during imports, ``rclpy.init``, node cons
 shutdown is seen at the next check, and the process still ends through its shutdown path with
 exit code 0.
 
-Only node processes install it (their console-script entry modules call :func:`install` as
-their first statement); importing a node module in a test changes no signal handling.
+Only node processes install it (their executables ``<pkg>/scripts/<node>`` run
+:func:`run_script`); importing a node module in a test changes no signal handling.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from __future__ import annotations
 import importlib
 import signal
 import threading
-from collections.abc import Callable
 
 _requested = threading.Event()
 _signal_name = ''
@@ -41,6 +40,19 @@ def install() -> None:
     _installed = True
 
 
+def ignore_further() -> None:
+    """The stop is under way: ignore further SIGINT / SIGTERM until the process has exited.
+
+    Python restores the default actions when it finalizes, while the DDS threads are still being
+    torn down; a second Ctrl-C there would kill the process mid-shutdown. An ignored disposition
+    survives finalization (SIGKILL still ends a hung shutdown).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 def installed() -> bool:
     return _installed
 
@@ -58,14 +70,21 @@ def signal_name() -> str:
     return _signal_name
 
 
-def lazy_main(target: str) -> Callable[[], int]:
-    """A console-script entry point ``module:function`` imported only when called, so the
-    entry module (which calls :func:`install` first) stays light."""
+
+def run_script(target: str) -> None:
+    """The body of every node executable (``<pkg>/scripts/<node>``): install the handler, then
+    unblock SIGINT / SIGTERM, then import and run ``module:function`` and exit with its code.
+
+    The executables start as ``#!/usr/bin/env -S --block-signal=INT,TERM python3``: from the
+    exec on, both signals are blocked (held pending by the kernel, inherited by Python) until
+    this function has installed the recording handler, so a signal at any instant of the start
+    - Python's own start-up included - becomes a clean stop request; none is lost or fatal.
+    """
+    install()
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     module, _, function = target.partition(':')
-
-    def main() -> int:
-        return int(getattr(importlib.import_module(module), function)() or 0)
-
-    main.__name__ = function
-    main.__doc__ = f'Run {target}.'
-    return main
+    try:
+        code = getattr(importlib.import_module(module), function)()
+    finally:
+        ignore_further()
+    raise SystemExit(int(code or 0))
