@@ -79,12 +79,21 @@ def bag_traces(bag: pathlib.Path | str | Bag) -> dict[str, np.ndarray]:
     commands: dict[int, Any] = {}
     topics = {'/exo/sensors': sensors, '/exo/torque_setpoint': setpoints,
               '/exo/motor_command': commands}
-    for topic, _, msg in read_messages(bag, list(topics)):
-        topics[topic][int(msg.tick)] = msg
-    ticks = sorted(set(sensors) & set(setpoints))
-    if not ticks:
-        name = bag.path if isinstance(bag, Bag) else bag
-        raise ValueError(f'{name}: no tick has both /exo/sensors and /exo/torque_setpoint')
+    name = bag.path if isinstance(bag, Bag) else bag
+    try:
+        for topic, _, msg in read_messages(bag, list(topics)):
+            topics[topic][int(msg.tick)] = msg
+        ticks = sorted(set(sensors) & set(setpoints))
+        if not ticks:
+            raise ValueError(f'{name}: no tick has both /exo/sensors and /exo/torque_setpoint')
+        return _traces(ticks, sensors, setpoints, commands)
+    except (AttributeError, TypeError, OverflowError) as exc:  # a definition without the fields
+        raise ValueError(f'{name}: the recorded messages lack the fields the analysis reads '
+                         f'({exc})') from None
+
+
+def _traces(ticks: list[int], sensors: dict[int, Any], setpoints: dict[int, Any],
+            commands: dict[int, Any]) -> dict[str, np.ndarray]:
     return {
         'tick': np.array(ticks, dtype=float),
         'torque_nm': np.array([sensors[k].torque_nm for k in ticks]),

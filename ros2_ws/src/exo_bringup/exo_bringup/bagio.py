@@ -82,7 +82,10 @@ _OP_DATA_END = 0x0F
 
 
 class BagError(CliError):
-    """A bag that cannot be read at all; the message names the bag and the reason."""
+    """A bag that cannot be read at all; the message (one line) names the bag and the reason."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(one_line(message))
 
 
 @dataclasses.dataclass
@@ -232,6 +235,7 @@ class _Salvage:
         self.definitions: dict[str, tuple[str, str]] = {}  # msgtype -> (encoding, text)
 
     def drop(self, problem: str, messages: int = 0, nbytes: int = 0) -> None:
+        problem = one_line(problem)
         if problem not in self.report.problems:
             self.report.problems.append(problem)
         self.report.dropped_messages += messages
@@ -355,17 +359,18 @@ class _Salvage:
     def _sqlite_rows(self, path: pathlib.Path, uri: str, shown: pathlib.Path) -> None:
         try:
             conn = sqlite3.connect(uri, uri=True)
-        except sqlite3.Error as exc:
+        except (sqlite3.Error, ValueError) as exc:
             raise BagError(f'{shown}: cannot open: {exc}') from None
+        conn.text_factory = lambda b: b.decode('utf-8', 'replace')  # damaged text stays text
         try:
             try:
                 topics = conn.execute('SELECT id, name, type FROM topics').fetchall()
-            except sqlite3.Error as exc:
+            except (sqlite3.Error, ValueError) as exc:
                 raise _Malformed(str(exc)) from None
             try:
                 defs = conn.execute('SELECT topic_type, encoding, encoded_message_definition '
                                     'FROM message_definitions').fetchall()
-            except sqlite3.Error:
+            except (sqlite3.Error, ValueError):
                 defs = []  # older bags: no definitions, the default typestore decodes
             for msgtype, encoding, text in defs:
                 if isinstance(msgtype, str) and encoding in ('ros2msg', 'ros2idl') and \
@@ -384,11 +389,12 @@ class _Salvage:
                     self.connections[ours] = key
                 ids[tid] = ours
             last, failures = -(2**63), 0
+            limit = path.stat().st_size // 8 + 1000  # a row takes more bytes than this
             while True:  # in id ranges: a damaged page loses the rows it held, not the rest
                 try:
                     rows = conn.execute('SELECT id, topic_id, timestamp, data FROM messages '
                                         'WHERE id > ? ORDER BY id LIMIT 200', (last,)).fetchall()
-                except sqlite3.Error as exc:
+                except (sqlite3.Error, ValueError) as exc:
                     failures += 1
                     self.drop(f'damaged sqlite pages ({exc})')
                     if failures > 200 or last < 0:
@@ -398,7 +404,13 @@ class _Salvage:
                 failures = 0
                 if not rows:
                     return
+                if not all(isinstance(r[0], int) for r in rows) or rows[-1][0] <= last \
+                        or len(self.entries) > limit:
+                    self.drop('damaged sqlite index (message ids out of order)')
+                    return  # a corrupted b-tree may loop: stop where ids stop increasing
                 for mid, tid, stamp, blob in rows:
+                    if mid <= last:
+                        continue
                     last = mid
                     if tid not in ids or not isinstance(stamp, int) or not isinstance(
                             blob, bytes):
