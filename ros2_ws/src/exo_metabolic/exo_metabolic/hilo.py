@@ -206,7 +206,7 @@ def load_hilo_state(state: dict, algorithm: str) -> AskTellOptimizer:
     """
     if state.get('version') != HILO_STATE_VERSION:
         raise ValueError(f'state version {state.get("version")!r} is not {HILO_STATE_VERSION} '
-                         f'(older states held a pickled optimizer and are not loaded)')
+                         f'(older states embedded an optimizer object and are not loaded)')
     if state.get('algorithm') != algorithm:
         raise ValueError(f'state is for algorithm {state.get("algorithm")!r}, not {algorithm!r}')
     seed = state.get('seed')
