@@ -8,20 +8,20 @@ rosbag2_bagfile_information:
       {"controller": "pd", "pd.kd_s": 0.01, "pd.kp_rad_per_nm": 0.093, "t_s": 0.25},
       "torque_profile": {"generator": "time", "max_torque_nm": 60.0, "time.peak_torque_nm":
       45.0, "time.stride_period_s": 1.1}}'
-    created_utc: '2026-12-12T14:47:56.020385+00:00'
-    git_revision: e516390
+    created_utc: '2026-12-18T14:10:06.903075+00:00'
+    git_revision: e7e8847-dirty
     seed: '1'
     strides: '2'
   duration:
-    nanoseconds: 2038000000
+    nanoseconds: 1797603009038000000
   files:
   - duration:
-      nanoseconds: 2038000000
-    message_count: 4087
+      nanoseconds: 1797603009038000000
+    message_count: 4094
     path: bag.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 4087
+  message_count: 4094
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
@@ -52,7 +52,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: exo_msgs/msg/TorqueSetpoint
       type_description_hash: 
-        RIHS01_b1c2f4986d353869c48e19ce57d1d46ee3769d979720ee34b7f6b5fcd57552a4
+        RIHS01_97b3eba2247e387b6b5bbe9ba07ca606ef8f0365b3dd6ef1b8a74eed80e7b1d9
   - message_count: 1020
     topic_metadata:
       name: /exo/motor_command
@@ -77,7 +77,7 @@ rosbag2_bagfile_information:
       type: exo_msgs/msg/StrideSummary
       type_description_hash: 
         RIHS01_76b3dbe8373ac1b42a83a7cf7f4ca7246a4bf822fad4a6d61f8524ba6bf1b634
-  - message_count: 0
+  - message_count: 2
     topic_metadata:
       name: /exo/plant/faults
       offered_qos_profiles: []
@@ -93,7 +93,7 @@ rosbag2_bagfile_information:
       type: exo_msgs/msg/FaultStatus
       type_description_hash: 
         RIHS01_4dae2b537f08c5ad055aeca0b48341895db3b1373f7cb8693b860e6f90f41603
-  - message_count: 2
+  - message_count: 3
     topic_metadata:
       name: /exo/low_level/faults
       offered_qos_profiles: []
@@ -101,4 +101,12 @@ rosbag2_bagfile_information:
       type: exo_msgs/msg/FaultStatus
       type_description_hash: 
         RIHS01_4dae2b537f08c5ad055aeca0b48341895db3b1373f7cb8693b860e6f90f41603
+  - message_count: 4
+    topic_metadata:
+      name: /exo/drive/state
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: exo_msgs/msg/DriveState
+      type_description_hash: 
+        RIHS01_1e5f0f2886c88ce15c02a1729cccd4ad00a7af07431d953ac2caeb110ed9371f
   version: 9
