@@ -27,6 +27,8 @@ from exo_bringup.bench import script
 pytestmark = pytest.mark.timeout(300)
 
 FLUSH_PERIOD_S = 0.2
+#: ticks of the warm-up messages (not counted)
+WARMUP = 10**9
 #: generous allowance for DDS delivery and a flush in progress on a loaded machine; a timeout,
 #: not a speed assertion (the idle cases below need none)
 SLACK_S = 2.0
@@ -38,6 +40,29 @@ def _flushed(bag: pathlib.Path) -> int:
         return int(meta['message_count'])
     except (OSError, yaml.YAMLError, TypeError, KeyError, ValueError):
         return -1
+
+
+def _main_flushed(bag: pathlib.Path, topic: str) -> int:
+    """Numbered (non-warm-up) messages durable in the bag so far (read-only)."""
+    from exo_bringup import bagio
+    try:
+        return sum(1 for _, _, m in bagio.Bag(bag).messages([topic]) if m.tick < WARMUP)
+    except Exception:  # noqa: BLE001 - mid-write: not yet
+        return -1
+
+
+def _throttled(predicate, period_s: float = 0.25):
+    """``predicate`` evaluated at most every ``period_s`` (False in between)."""
+    last = [-1e9]
+
+    def check() -> bool:
+        now = time.monotonic()
+        if now - last[0] < period_s:
+            return False
+        last[0] = now
+        return bool(predicate())
+
+    return check
 
 
 def _digest(bag: pathlib.Path) -> dict[str, str]:
@@ -83,6 +108,15 @@ def test_sigkill_at_random_times_loses_at_most_the_last_flush_period(
             assert spin_until(lambda p=pub, r=rec: p.get_subscription_count() > 0
                               or r.poll() is not None, timeout_s=60.0)
             assert rec.poll() is None, rec.communicate(timeout=10)
+            # discovery is asymmetric: the publisher may see the recorder before the recorder's
+            # reader has matched it, and a reliable volatile writer does not resend. Warm-up
+            # messages (ticks from WARMUP) until one of them is in the bag: from then on the
+            # recorder receives everything, and a loss is the recorder's own.
+            for j in range(10_000):
+                pub.publish(AnkleSensors(tick=WARMUP + j))
+                if spin_until(lambda b=bag: _flushed(b) >= 1, timeout_s=0.05):
+                    break
+            assert _flushed(bag) >= 1, 'the recorder never received a warm-up message'
             sent: list[float] = []  # publish time of tick i
             n_bursts = int(rng.integers(1, 4))
             kill_burst = n_bursts - 1
@@ -104,7 +138,11 @@ def test_sigkill_at_random_times_loses_at_most_the_last_flush_period(
             if t_kill is None:
                 # idle: the flusher must make the whole burst durable with no further message
                 total = len(sent)
-                assert spin_until(lambda b=bag, n=total: _flushed(b) == n, timeout_s=60.0), \
+                # metadata first (cheap), then the numbered messages themselves, read at most
+                # every 0.25 s (reading a bag while it is written costs a copy for sqlite3)
+                check = _throttled(lambda b=bag, n=total, tp=topic: _flushed(b) >= n + 1
+                                   and _main_flushed(b, tp) == n)
+                assert spin_until(check, timeout_s=60.0), \
                     (storage, trial, _flushed(bag), len(sent))
                 time.sleep(float(rng.uniform(0.0, 1.5)))  # then kill at a random idle moment
                 t_kill = _kill(rec)
@@ -114,7 +152,7 @@ def test_sigkill_at_random_times_loses_at_most_the_last_flush_period(
                 rec.wait(timeout=10)
         before = _digest(bag)
         b = bagio.Bag(bag)
-        ticks = [int(m.tick) for _, _, m in b.messages([topic])]
+        ticks = [int(m.tick) for _, _, m in b.messages([topic]) if m.tick < WARMUP]
         assert _digest(bag) == before  # reading never writes to the bag
         sent_before = [i for i, t in enumerate(sent) if t < t_kill]
         recent = [i for i in sent_before if sent[i] >= t_kill - FLUSH_PERIOD_S]
