@@ -12,7 +12,11 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         # the node executables (`ros2 run`), hand-written: see exo_safety.signals.run_script
-        ('lib/' + PACKAGE, ['scripts/metabolic_estimator', 'scripts/hilo_optimizer', 'scripts/respirometer_sim']),
+        ('lib/' + PACKAGE, [
+            'scripts/metabolic_estimator',
+            'scripts/hilo_optimizer',
+            'scripts/respirometer_sim',
+        ]),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -13,7 +13,13 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         # the node executables (`ros2 run`), hand-written: see exo_safety.signals.run_script
-        ('lib/' + PACKAGE, ['scripts/ankle_plant', 'scripts/canopen_drive', 'scripts/arm_plant', 'scripts/knee_ankle_leg', 'scripts/hip_leg']),
+        ('lib/' + PACKAGE, [
+            'scripts/ankle_plant',
+            'scripts/canopen_drive',
+            'scripts/arm_plant',
+            'scripts/knee_ankle_leg',
+            'scripts/hip_leg',
+        ]),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

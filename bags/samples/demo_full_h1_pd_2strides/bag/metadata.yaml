@@ -8,15 +8,15 @@ rosbag2_bagfile_information:
       {"controller": "pd", "pd.kd_s": 0.01, "pd.kp_rad_per_nm": 0.093, "t_s": 0.25},
       "torque_profile": {"generator": "time", "max_torque_nm": 60.0, "time.peak_torque_nm":
       45.0, "time.stride_period_s": 1.1}}'
-    created_utc: '2026-12-18T14:10:06.903075+00:00'
-    git_revision: e7e8847-dirty
+    created_utc: '2026-12-18T14:25:13.375430+00:00'
+    git_revision: 1840cb0-dirty
     seed: '1'
     strides: '2'
   duration:
-    nanoseconds: 1797603009038000000
+    nanoseconds: 1797603915038000000
   files:
   - duration:
-      nanoseconds: 1797603009038000000
+      nanoseconds: 1797603915038000000
     message_count: 4094
     path: bag.mcap
     starting_time:

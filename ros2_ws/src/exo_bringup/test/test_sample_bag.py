@@ -101,3 +101,15 @@ def test_sample_summary_uses_table_4_5_percent_of_peak(name) -> None:
     m = summary['metrics']
     assert m['rmse_pct_peak'] == pytest.approx(100.0 * m['rmse_nm_mean'] / m['peak_desired_nm'])
     assert m['peak_desired_nm'] <= m['peak_desired_instantaneous_nm']
+
+
+def test_sample_bag_placeholder_is_nan_before_the_first_heel_strike() -> None:
+    """time_since_heel_strike_s is NaN until the first heel strike (never a 1e9 stand-in)."""
+    import math
+
+    from exo_bringup import bagio
+    bag = bagio.Bag(SAMPLE / 'bag')
+    times = [m.time_since_heel_strike_s for _, _, m in bag.messages(['/exo/torque_setpoint'])]
+    first = next(i for i, t in enumerate(times) if not math.isnan(t))  # the first heel strike
+    assert first > 0 and all(math.isnan(t) for t in times[:first])
+    assert all(math.isfinite(t) and 0.0 <= t < 1e3 for t in times[first:])

@@ -23,6 +23,7 @@ Parameters:
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -48,6 +49,10 @@ from exo_msgs.msg import AnkleSensors, FaultStatus, HipSensors, KneeAnkleSensors
 from exo_msgs.msg import GaitPhase as GaitPhaseMsg
 from exo_safety.drive import declare_safety_parameters
 from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, run_node
+
+
+def _finite_or_nan(value: float) -> float:
+    return value if math.isfinite(value) else math.nan
 
 
 class TorqueProfileNode(Node):
@@ -200,7 +205,8 @@ class TorqueProfileNode(Node):
         sp.stance = g.stance
         sp.stride_index = g.stride_index
         sp.sample_index = g.sample_index
-        sp.time_since_heel_strike_s = min(g.time_since_heel_strike_s, 1e9)
+        # NaN before the first heel strike (the core's inf: no stride has started yet)
+        sp.time_since_heel_strike_s = _finite_or_nan(g.time_since_heel_strike_s)
         sp.stride_period_estimate_s = g.stride_period_estimate_s
         sp.generator = out.generator_id
         sp.flags = out.flags
@@ -211,7 +217,7 @@ class TorqueProfileNode(Node):
             ph.tick = msg.tick
             ph.stride_index = g.stride_index
             ph.heel_strike = g.heel_strike
-            ph.time_since_heel_strike_s = g.time_since_heel_strike_s
+            ph.time_since_heel_strike_s = _finite_or_nan(g.time_since_heel_strike_s)
             ph.last_stride_period_s = g.last_stride_period_s
             ph.stride_period_estimate_s = g.stride_period_estimate_s
             ph.phase = g.phase
