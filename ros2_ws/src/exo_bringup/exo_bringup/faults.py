@@ -59,12 +59,15 @@ BUS_SILENT = 256  # exo_msgs/FaultStatus FAULT_BUS_SILENT
 LATCHING_LOOP_FAULTS = 64 | 32768
 
 
+#: the simulated human's mean stride period (ch. 4.2.5: 1.08 +- 0.06 s), rounded up
+STRIDE_S = 1.2
+
 #: the classes, in campaign order
 CLASSES = ('sensor_dropout', 'torque_spike', 'nan_inf', 'implausible_values', 'stale_setpoint',
            'tick_future', 'tick_jump', 'tick_restart', 'high_level_crash',
            'low_level_crash_restart', 'estop_crash_restart', 'cable_slack_heel_strike',
-           'respirometer_stall', 'respirometer_garbage', 'runtime_limit_raise', 'replay_live',
-           'drive_fault_emcy', 'bus_silence')
+           'learning_divergence', 'respirometer_stall', 'respirometer_garbage',
+           'runtime_limit_raise', 'replay_live', 'drive_fault_emcy', 'bus_silence')
 
 
 def log(text: str) -> None:
@@ -633,6 +636,23 @@ def campaign(rate_hz: float, classes: list[str] | None = None,
             c.spin(3.0, lambda: state['left'] == -2)
         run('cable_slack_heel_strike', 'torque 0 for 0.1 s after a heel strike, then a 120 N m '
             'snap', slack, [('low', F.FAULT_TORQUE_LIMIT)], 0.0)
+
+        def diverge() -> None:
+            # pure learning (L7) at the top of its gain range with a ripple limit at its floor:
+            # the first stride update learns a ripple above the limit. The switch applies at
+            # the next heel strike, the update at the one after: the watchdog is two strides
+            c.t_inject = time.monotonic()
+            # (the ripple band starts at 10 Hz: its 50 Hz default is the Nyquist limit at 100 Hz)
+            c._set_parameters('torque_loop', [('lrn.learning_gain_rad_per_nm', 1.0),
+                                              ('lrn.ripple_limit_rad', 1e-6),
+                                              ('lrn.ripple_cutoff_hz', 10.0),
+                                              ('controller', 'lrn')])
+
+        def undiverge() -> None:
+            c._set_parameters('torque_loop', [('controller', 'pd')])
+        run('learning_divergence', 'L7, K_l 1 rad/N m, ripple limit 1e-6 rad above 10 Hz', diverge,
+            [('low', F.FAULT_LEARNING_DIVERGED)], 2 * STRIDE_S, observe_s=3 * STRIDE_S + 1.0,
+            after=undiverge)
 
         def stall() -> None:
             for k in range(12):  # a normal breath series, then the respirometer stalls
