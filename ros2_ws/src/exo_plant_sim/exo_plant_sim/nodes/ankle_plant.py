@@ -86,12 +86,34 @@ def _full_defaults() -> dict[str, object]:
     return {f.name: getattr(defaults, f.name) for f in dataclasses.fields(AnklePlantParams)}
 
 
-class AnklePlantNode(PlantNode):
-    """See the module docstring."""
+class AnkleDriveNode(PlantNode):
+    """What the two ankle drives (this simulated plant and canopen_drive) share: the ankle
+    safety limits, the measurement vector of a SensorSample, the motor velocity command."""
 
     device_kind = 'ankle'
     safety_prefix = 'exo'
     min_subscribers_param = 'min_sensor_subscribers'
+    sample: SensorSample
+
+    def make_limits(self, values: dict[str, Any]) -> GuardLimits:
+        return ankle_guard_limits(values)
+
+    @staticmethod
+    def _measurements(s: SensorSample) -> tuple[float, ...]:
+        return ankle_measurements(s)
+
+    def _guard_measurements(self) -> tuple[float, ...]:
+        return self._measurements(self.sample)
+
+    def _command(self, msg: MotorCommand) -> tuple[float, ...]:
+        return (msg.desired_motor_velocity_rad_s,)
+
+    def _sample_tick(self) -> int:
+        return self.sample.tick
+
+
+class AnklePlantNode(AnkleDriveNode):
+    """See the module docstring."""
 
     def __init__(self, device: AnkleDevice | None = None, **kwargs: object) -> None:
         super().__init__('ankle_plant', **kwargs)
@@ -148,23 +170,7 @@ class AnklePlantNode(PlantNode):
         self.rejected_commands = 0
         self._start_stepping(self._sensor_pub)
 
-    def make_limits(self, values: dict[str, Any]) -> GuardLimits:
-        return ankle_guard_limits(values)
-
     # -- PlantNode hooks -------------------------------------------------------------------------
-    @staticmethod
-    def _measurements(s: SensorSample) -> tuple[float, ...]:
-        return ankle_measurements(s)
-
-    def _guard_measurements(self) -> tuple[float, ...]:
-        return self._measurements(self.sample)
-
-    def _command(self, msg: MotorCommand) -> tuple[float, ...]:
-        return (msg.desired_motor_velocity_rad_s,)
-
-    def _sample_tick(self) -> int:
-        return self.sample.tick
-
     def _sample_time_s(self) -> float:
         return self.sample.time_s if hasattr(self, 'sample') else 0.0
 

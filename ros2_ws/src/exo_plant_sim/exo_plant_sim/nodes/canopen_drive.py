@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from typing import Any
 
 import can
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -37,9 +36,7 @@ from exo_plant_sim.drivers.canopen_drive import CanopenAnkleDrive, CanopenDriveP
 from exo_plant_sim.drivers.cia402 import DriveUnits
 from exo_plant_sim.drivers.io_node import IoScaling
 from exo_plant_sim.drivers.sim_slaves import DRIVE_EDS, IO_EDS, SimulatedRig
-from exo_safety.guard import GuardLimits
-from exo_safety.limits import ankle_guard_limits, ankle_measurements
-from exo_safety.plant_node import PlantNode
+from exo_plant_sim.nodes.ankle_plant import AnkleDriveNode
 from exo_safety.runtime import CONTROL_QOS, EVENT_QOS, STREAM_QOS, run_node
 
 _D = CanopenDriveParams()
@@ -109,11 +106,8 @@ def _descriptor(name: str, default: object, text: str,
     return desc
 
 
-class CanopenDriveNode(PlantNode):
+class CanopenDriveNode(AnkleDriveNode):
     """See the module docstring. ``device`` replaces the CANopen driver (tests)."""
-
-    device_kind = 'ankle'
-    safety_prefix = 'exo'
 
     def __init__(self, device: AnkleDevice | None = None, **kwargs: object) -> None:
         super().__init__('canopen_drive', **kwargs)
@@ -146,19 +140,7 @@ class CanopenDriveNode(PlantNode):
         self._last_flags = 0
         self._start_stepping(self._sensor_pub)
 
-    def make_limits(self, values: dict[str, Any]) -> GuardLimits:
-        return ankle_guard_limits(values)
-
     # -- PlantNode hooks -------------------------------------------------------------------------
-    def _guard_measurements(self) -> tuple[float, ...]:
-        return self._measurements(self.sample)
-
-    def _command(self, msg: MotorCommand) -> tuple[float, ...]:
-        return (msg.desired_motor_velocity_rad_s,)
-
-    def _sample_tick(self) -> int:
-        return self.sample.tick
-
     def _sample_time_s(self) -> float:
         return 0.0  # real time only: stamps come from the node clock
 
@@ -193,9 +175,6 @@ class CanopenDriveNode(PlantNode):
             bring_up_timeout_s=float(v['bring_up_timeout_s']),
             reset_fault_on_start=bool(v['reset_fault_on_start']))
 
-    @staticmethod
-    def _measurements(s: SensorSample) -> tuple[float, ...]:
-        return ankle_measurements(s)
 
     def _on_tick(self) -> None:
         if self.stopped:
