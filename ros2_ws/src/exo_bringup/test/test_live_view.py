@@ -146,7 +146,11 @@ def test_live_view_streams_decodes_and_stops_the_drive(live_graph, make_node,
         assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks)
         assert all(math.isfinite(m.ankle_angle_rad) and m.header.frame_id for m in sensors)
         commands = _decoded(viewer, '/exo/motor_command')
-        assert {m.tick for m in commands} & set(ticks)  # commands answer the sensor samples
+        # commands answer this graph's sensor samples: live_view forwards at most 100 messages
+        # a second per topic, so the two sampled tick sets need not intersect, but every
+        # command tick lies within the span of sensor ticks streamed (one second of lag)
+        cmd_ticks = [m.tick for m in commands]
+        assert cmd_ticks and all(min(ticks) - 500 <= k <= max(ticks) + 500 for k in cmd_ticks)
 
         # the default server refuses what can move the motor; the drive stays disarmed
         success, message = _trigger(viewer, '/exo/drive/arm')

@@ -6,7 +6,9 @@ them).
 
 from __future__ import annotations
 
+import os
 import sys
+import threading
 from collections.abc import Callable
 
 import rclpy
@@ -72,6 +74,11 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     finally:
         if signals.installed():
             signals.ignore_further()  # a second Ctrl-C must not cut the shutdown short
+            # the motor is stopped first (node.shutdown below); should the DDS teardown after
+            # it hang, the process still ends (exit code kept) instead of waiting forever
+            guard = threading.Timer(10.0, os._exit, args=(code,))
+            guard.daemon = True  # never keeps a process alive that ended by itself
+            guard.start()
         if node is not None:
             shutdown = getattr(node, 'shutdown', None) or getattr(node, 'close', None)
             try:
