@@ -132,10 +132,13 @@ class DriveSafety:
             self.node._raise(flag, f'command refused: {self.guard.last_reject_text}')
         return flag
 
-    def output(self, measurements: Sequence[float]) -> tuple[tuple[float, ...], int]:
+    def output(self, measurements: Sequence[float], check_freshness: bool | None = None
+               ) -> tuple[tuple[float, ...], int]:
         """The command to apply this tick (real time: freshness by receive time)."""
+        if check_freshness is None:
+            check_freshness = not self.lockstep
         out, flags = self.guard.output(self.now_s(), measurements,
-                                       check_freshness=not self.lockstep)
+                                       check_freshness=check_freshness)
         if flags and self.guard.state is DriveState.STOPPED:
             self.report(flags, self.guard.reason)
         return out, flags
@@ -150,9 +153,7 @@ class DriveSafety:
     def filter_lockstep(self, tick: int, current_tick: int, values: Sequence[float],
                         measurements: Sequence[float]) -> tuple[tuple[float, ...], int]:
         flag = self.offer(tick, current_tick, values)
-        out, flags = self.guard.output(self.now_s(), measurements, check_freshness=False)
-        if flags and self.guard.state is DriveState.STOPPED:
-            self.report(flags, self.guard.reason)
+        out, flags = self.output(measurements, check_freshness=False)
         return out, flags | flag
 
     # -- state -----------------------------------------------------------------------------------
